@@ -78,6 +78,7 @@ def _train_cmd(args: argparse.Namespace) -> int:
         dropout=args.dropout,
         seed=args.seed,
         lr=args.lr,
+        loss_beta=args.loss_beta,
     )
     if smoke:
         base = with_overrides(
@@ -285,6 +286,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr-halve-every", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
     p.add_argument("--dropout", type=float, default=None)
+    p.add_argument(
+        "--loss-beta",
+        type=float,
+        default=None,
+        help="smooth-L1 switch point, standardised units (default 0.05)",
+    )
     p.add_argument("--n-train", type=int, default=None, help="training frames (default 8000)")
     p.add_argument("--n-val", type=int, default=500)
     p.add_argument("--n-test", type=int, default=1000)

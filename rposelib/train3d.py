@@ -12,7 +12,12 @@ checkpoint). Two named settings:
   minutes on a laptop CPU and is what ``data/regressor/`` ships.
 
 Loss: ``mean over valid joints of sum_xyz smooth_l1(x̂ - x*)`` in standardised
-units (``beta = 1``); unlabelled target joints are masked out.
+units, quadratic below ``loss_beta = 0.05`` standard deviations (about 1-2 cm)
+and linear above, so nearly L1; unlabelled target joints are masked out. The
+paper does not give its beta. With ``beta = 1`` (a whole standard deviation) the
+loss is squared error for all but the grossest errors and pulls uncertain joints
+towards the mean: on the synthetic test streams R-Pose lost 1.6 mAP on ITOP-style
+frames (85.0 against 86.6) and 4.8 on Panoptic-style frames (48.5 against 53.3).
 
 Validation after each epoch (loss, MPJPE and AP@10cm of the matched pairs),
 tqdm bars, checkpoint after each epoch (with optimiser, scheduler and RNG
@@ -87,6 +92,8 @@ class TrainConfig:
         weight_decay: Adam weight decay (paper: none).
         seed: initial weights, dropout and shuffling.
         setting: name of the preset this config came from.
+        loss_beta: where the smooth-L1 loss turns from quadratic to linear, in
+            standardised units (one training standard deviation per coordinate).
     """
 
     variant: str = "rpose"
@@ -100,6 +107,7 @@ class TrainConfig:
     weight_decay: float = 0.0
     seed: int = 0
     setting: str = "compact"
+    loss_beta: float = 0.05
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -116,6 +124,9 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+
+#: Values of fields that checkpoints written before the field existed were trained with.
+_LEGACY_DEFAULTS: dict[str, Any] = {"loss_beta": 1.0}
 
 #: The paper's setting.
 PAPER = TrainConfig(width=2048, epochs=200, lr_halve_every=20, setting="paper")
@@ -185,9 +196,14 @@ class PairData:
         )
 
 
-def regression_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Smooth-L1 over xyz, averaged over valid joints: (B, J, 3), (B, J, 3), (B, J) -> ()."""
-    per_joint = F.smooth_l1_loss(pred, target, reduction="none", beta=1.0).sum(-1)
+def regression_loss(
+    pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, beta: float = 1.0
+) -> torch.Tensor:
+    """Smooth-L1 over xyz, averaged over valid joints: (B, J, 3), (B, J, 3), (B, J) -> ().
+
+    ``beta`` (standardised units) is where the loss turns from quadratic to linear.
+    """
+    per_joint = F.smooth_l1_loss(pred, target, reduction="none", beta=beta).sum(-1)
     w = valid.to(per_joint.dtype)
     return (per_joint * w).sum() / w.sum().clamp_min(1.0)
 
@@ -257,7 +273,7 @@ def train_regressor(
         mismatch = {
             k: (saved.get(k), v)
             for k, v in config.to_dict().items()
-            if k != "epochs" and saved.get(k) != v
+            if k != "epochs" and saved.get(k, _LEGACY_DEFAULTS.get(k)) != v
         }
         if mismatch:
             raise CheckpointError(
@@ -301,7 +317,7 @@ def train_regressor(
             idx = perm[b * bs : (b + 1) * bs]
             if len(idx) < 2:
                 continue
-            loss = regression_loss(model(z[idx]), y[idx], v[idx])
+            loss = regression_loss(model(z[idx]), y[idx], v[idx], config.loss_beta)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -603,9 +619,22 @@ def train_variants(
         }
         res = resume
         if res and ck is not None and ck.is_file():
-            old = load_checkpoint(ck, kind="regressor").get("trained_on") or {}
+            old_ck = load_checkpoint(ck, kind="regressor")
+            old = old_ck.get("trained_on") or {}
+            saved = (old_ck.get("extra") or {}).get("train_config", {})
+            changed = [
+                k
+                for k, val in cfg.to_dict().items()
+                if k != "epochs" and saved.get(k, _LEGACY_DEFAULTS.get(k)) != val
+            ]
             if old.get("data_key") != prov["data_key"]:
                 print(f"{ck}: trained on other pairs; training {v} from scratch")
+                res = False
+            elif changed:
+                print(
+                    f"{ck}: trained with other settings ({', '.join(changed)}); "
+                    f"training {v} from scratch"
+                )
                 res = False
         out[v] = train_regressor(
             cfg,

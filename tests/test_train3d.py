@@ -93,6 +93,27 @@ def test_resume_continues_exactly(tmp_path) -> None:
         train_regressor(_cfg(epochs=5, lr=1e-4), train, checkpoint=ck, resume=True, progress=False)
 
 
+def test_resume_of_a_checkpoint_from_before_loss_beta(tmp_path) -> None:
+    """A training config without ``loss_beta`` was trained with beta = 1."""
+    from rposelib.checkpoints import load_checkpoint, save_checkpoint
+
+    train = _data(64)
+    ck = tmp_path / "old.pt"
+    train_regressor(_cfg(epochs=1, loss_beta=1.0), train, checkpoint=ck, progress=False)
+    c = load_checkpoint(ck)
+    del c["extra"]["train_config"]["loss_beta"]
+    save_checkpoint(
+        ck, c["model"], c["config"], c["state_dict"], c.get("stats"), c.get("trained_on"),
+        c["extra"], kind=c["kind"],
+    )  # fmt: skip
+    _, hist = train_regressor(
+        _cfg(epochs=2, loss_beta=1.0), train, checkpoint=ck, resume=True, progress=False
+    )
+    assert len(hist) == 2
+    with pytest.raises(CheckpointError, match="loss_beta"):
+        train_regressor(_cfg(epochs=3), train, checkpoint=ck, resume=True, progress=False)
+
+
 def test_slim_half_checkpoint(tmp_path) -> None:
     train = _data(64)
     ck = tmp_path / "r.pt"
@@ -112,6 +133,17 @@ def test_loss_masks_invalid_joints() -> None:
     assert float(regression_loss(p, t, v)) > 0
     v[0, 0] = False
     assert float(regression_loss(p, t, v)) == 0.0
+
+
+def test_loss_beta_sets_quadratic_to_linear_switch() -> None:
+    """Per coordinate: 0.5 d^2 / beta below beta, d - 0.5 beta above; summed over xyz."""
+    p = torch.zeros(1, J, 3)
+    t = torch.zeros(1, J, 3)
+    t[0, :, 0] = 0.5  # one coordinate off by 0.5 standard deviations
+    v = torch.ones(1, J, dtype=torch.bool)
+    assert float(regression_loss(p, t, v, beta=1.0)) == pytest.approx(0.5 * 0.25)
+    assert float(regression_loss(p, t, v, beta=0.05)) == pytest.approx(0.5 - 0.025)
+    assert TrainConfig().loss_beta == 0.05
 
 
 def test_bad_pairs() -> None:
