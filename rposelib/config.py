@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
+
+if TYPE_CHECKING:
+    import torch
 
 T = TypeVar("T")
 
@@ -31,3 +34,28 @@ def is_smoke() -> bool:
 def pick(default: T, smoke: T) -> T:
     """``smoke`` under the smoke switch, else ``default`` (for notebook parameters)."""
     return smoke if is_smoke() else default
+
+
+def torch_device(name: str) -> torch.device:
+    """The torch device called ``name`` (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"mps"``).
+
+    Raises :class:`rposelib.errors.ConfigError` naming the device when it is not
+    a valid device string or is not available on this machine.
+    """
+    import torch
+
+    from rposelib.errors import ConfigError
+
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(f"--device {name!r} is not a torch device ({exc})") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"--device {name!r}: this torch ({torch.__version__}) sees no CUDA GPU")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ConfigError(
+            f"--device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible"
+        )
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"--device {name!r}: MPS is not available on this machine")
+    return dev

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke
+from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke, torch_device
 from rposelib.errors import ConfigError
 from rposelib.regressor import VARIANT_LABELS, VARIANTS
 from rposelib.train3d import SPLIT_SEEDS
@@ -64,6 +64,7 @@ def _train_cmd(args: argparse.Namespace) -> int:
         with_overrides,
     )
 
+    device = torch_device(args.device)  # fail before any frame is made
     if args.threads:
         torch.set_num_threads(args.threads)
     smoke = args.smoke or is_smoke()
@@ -110,7 +111,7 @@ def _train_cmd(args: argparse.Namespace) -> int:
         out,
         resume=not args.no_resume,
         trained_on={"preset": args.preset, "seed": args.seed, "n_train_frames": n_train},
-        device=args.device,
+        device=device,
     )
     for v, (_, hist) in res.items():
         h = hist[-1]

@@ -33,3 +33,24 @@ def test_unknown_benchmark_is_a_clear_error(capsys):
 def test_unknown_notebook_prefix(tmp_path):
     with pytest.raises(ConfigError, match="starts with any of"):
         execute_notebooks(tmp_path, only=["99"])
+
+
+@pytest.mark.parametrize("command", ["train2d", "train3d"])
+@pytest.mark.parametrize("device", ["gpu0", "cuda:7"])
+def test_training_on_a_missing_device_is_a_clear_error(tmp_path, capsys, command, device):
+    import torch
+
+    if device.startswith("cuda") and torch.cuda.device_count() > 7:
+        pytest.skip("this machine has that GPU")
+    argv = [command, "--device", device, "--out", str(tmp_path / "out")]
+    if command == "train2d":
+        argv += ["--synth", "itop:2"]
+    try:
+        code = main(argv)
+    except ConfigError as exc:  # main may let a ConfigError through
+        msg = str(exc)
+    else:
+        assert code != 0
+        msg = capsys.readouterr().err
+    assert repr(device) in msg
+    assert not (tmp_path / "out").exists()  # nothing made before the check

@@ -21,6 +21,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from rposelib.config import torch_device
 from rposelib.errors import ConfigError
 from rposelib.frames import Frame
 
@@ -84,6 +85,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT's state file")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--device", default="cpu", help="torch device to train on (cpu, cuda, mps)")
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
     p.add_argument("--steps-per-epoch", type=int, default=None)
     p.add_argument("--input-scale", type=float, default=0.5)
@@ -129,6 +131,7 @@ def run_train2d(args: argparse.Namespace) -> int:
 
     if not args.data and not args.synth:
         raise ConfigError("train2d needs --data and/or --synth")
+    device = torch_device(args.device)  # fail before any frame is made
     cfg = TrainConfig(
         arch=args.arch,
         epochs=args.epochs,
@@ -189,6 +192,7 @@ def run_train2d(args: argparse.Namespace) -> int:
         resume=args.resume,
         trained_on=trained_on,
         progress=progress,
+        device=device,
     )
     print(f"train2d: wrote {args.out} after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0

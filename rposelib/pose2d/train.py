@@ -331,6 +331,7 @@ def train(
     trained_on: dict[str, Any] | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
+    device: str | torch.device = "cpu",
 ) -> tuple[PoseCNN, dict[str, Any]]:
     """Train a pose CNN.
 
@@ -345,6 +346,9 @@ def train(
         trained_on: provenance stored in the checkpoint.
         progress: show tqdm bars.
         log: where per-epoch lines go (None = silent).
+        device: where the network trains (``"cpu"``, ``"cuda"``, ...); batches are
+            made on the CPU, checkpoints are written from CPU copies and the returned
+            model is on the CPU.
 
     Returns:
         ``(model, history)``; ``history`` has per-epoch ``loss``, ``val_loss``,
@@ -369,6 +373,8 @@ def train(
         init_info = str(init)
     else:
         model = build_model(cfg.arch, seed=cfg.seed, **model_cfg)
+    device = torch.device(device)
+    model = model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: dict[str, list[Any]] = {
         "loss": [],
@@ -396,7 +402,7 @@ def train(
     t_start = time.perf_counter()
     stop = False
     val_frames = val_frames or {}
-    val_canvases = _val_batches(val_frames, cfg, stride)
+    val_canvases = [tuple(t.to(device) for t in b) for b in _val_batches(val_frames, cfg, stride)]
     for epoch in range(start_epoch, cfg.epochs):
         rng = np.random.default_rng([cfg.seed, epoch])
         torch.manual_seed(cfg.seed * 1009 + epoch)
@@ -418,6 +424,7 @@ def train(
             if len(idx) == 0:
                 idx = order[: cfg.batch_size]
             x, heat, pafs = make_batch([train_samples[i] for i in idx], rng, cfg, stride)
+            x, heat, pafs = x.to(device), heat.to(device), pafs.to(device)
             loss = stage_loss(model(x), heat, pafs, cfg.pos_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -438,7 +445,7 @@ def train(
             or (cfg.stop_after is not None and epoch + 1 >= cfg.stop_after)
         )
         if (epoch + 1) % max(1, cfg.val_every) == 0 or last:
-            vl, fs = _validate(model, cfg, val_canvases, val_frames)
+            vl, fs = _validate(model, cfg, val_canvases, val_frames, device)
         else:
             vl, fs = float("nan"), {}
         history["val_loss"].append(vl)
@@ -457,7 +464,7 @@ def train(
             say(f"stopped after epoch {epoch + 1} (--stop-after); continue with resume")
             break
     model.eval()
-    return model, history
+    return model.cpu(), history
 
 
 def _val_batches(
@@ -480,6 +487,7 @@ def _validate(
     cfg: TrainConfig,
     batches: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
     val_frames: dict[str, Sequence[Frame]],
+    device: torch.device | None = None,
 ) -> tuple[float, dict[str, float]]:
     model.eval()
     vl = float("nan")
@@ -487,7 +495,7 @@ def _validate(
         vl = float(
             np.mean([float(stage_loss(model(x), h, p, cfg.pos_weight)) for x, h, p in batches])
         )
-    det = Detector(model, cfg.input_scale, _grouping_for(cfg))
+    det = Detector(model, cfg.input_scale, _grouping_for(cfg), device=device or "cpu")
     fs = {
         name: evaluate_detector(det, frames).max_fscore
         for name, frames in val_frames.items()
@@ -515,19 +523,29 @@ def _save(
     prov = dict(trained_on or {})
     prov.update({"epochs_done": epoch, "seed": cfg.seed, "init": init})
     extra = {"history": history, "epoch": epoch}
-    save_checkpoint(
-        out, model.arch, config, model.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
-    )
-    extra_state = dict(extra, optimizer=opt.state_dict())
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    save_checkpoint(out, model.arch, config, state, trained_on=prov, extra=extra, kind="pose2d")
+    extra_state = dict(extra, optimizer=_to_cpu(opt.state_dict()))
     save_checkpoint(
         state_path(out),
         model.arch,
         config,
-        model.state_dict(),
+        state,
         trained_on=prov,
         extra=extra_state,
         kind="pose2d-state",
     )
+
+
+def _to_cpu(obj: Any) -> Any:
+    """``obj`` with every tensor inside it moved to the CPU (optimiser states)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().cpu()
+    if isinstance(obj, dict):
+        return {k: _to_cpu(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_to_cpu(v) for v in obj)
+    return obj
 
 
 def load_history(path: str | Path) -> dict[str, Any]:
