@@ -148,7 +148,7 @@ def table1(
     return head + "\n".join(rows) + "\n", numbers
 
 
-def train_detector(out: Path, minutes: float, seed: int, smoke: bool) -> Path:
+def train_detector(out: Path, minutes: float, seed: int, smoke: bool, device: str = "cpu") -> Path:
     """Train an MPM on synthetic frames of both presets with ``rpose train2d``."""
     from rposelib.cli import main
 
@@ -157,7 +157,7 @@ def train_detector(out: Path, minutes: float, seed: int, smoke: bool) -> Path:
     argv = [
         "train2d", "--arch", "mpm", "--synth", f"itop:{n[0]},panoptic:{n[1]}",
         "--epochs", "1" if smoke else "20", "--max-minutes", str(minutes),
-        "--seed", str(seed), "--out", str(path),
+        "--seed", str(seed), "--out", str(path), "--device", device,
     ]  # fmt: skip
     if smoke:
         argv += ["--steps-per-epoch", "3"]
@@ -372,7 +372,7 @@ def run_study(args: argparse.Namespace) -> int:
     print("[2/6] 2D: the detector and the Table 1 analogue", flush=True)
     det_path = Path(args.detector) if args.detector else None
     if args.train2d:
-        det_path = train_detector(out, args.train2d_minutes, args.seed, smoke)
+        det_path = train_detector(out, args.train2d_minutes, args.seed, smoke, args.device)
     n2d = 10 if smoke else 150
     # the first frames of the 3D test stream (disjoint from every training seed)
     test2d = {s: generate(s, n2d, args.seed + SPLIT_SEEDS["test"]) for s in args.settings}
