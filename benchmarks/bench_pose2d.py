@@ -143,7 +143,7 @@ def run(
 
     ``minutes`` makes the equal training budget wall-clock time instead of steps.
     """
-    repeats = 2 if quick else 5
+    repeats = 5 if quick else 10
     rows = []
     for arch in ("mpm", "rpm", "hg"):
         model = build_model(arch, seed=0)
