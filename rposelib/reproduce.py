@@ -26,22 +26,31 @@ def execute_notebooks(
     out_dir: Path = BUILD_DIR / "notebooks",
     smoke: bool = False,
     only: list[str] | None = None,
-    timeout: int = 1800,
+    timeout: int | None = None,
 ) -> list[tuple[str, float, str]]:
     """Execute the notebooks into ``out_dir``.
+
+    A notebook whose cell times out, or whose kernel dies, is run once more with a
+    fresh kernel: the kernel channels of a long job on a busy machine have been
+    seen to lose a reply, which leaves the client waiting on an idle kernel.
 
     Args:
         out_dir: folder for the executed copies.
         smoke: run under the smoke switch (tiny work).
         only: name prefixes (e.g. ``["00", "03"]``) to run; default all.
-        timeout: per-cell timeout, seconds.
+        timeout: per-cell timeout, seconds (default 300 under the smoke switch,
+            where every cell takes seconds, else 1800).
 
     Returns:
-        ``(name, seconds, status)`` per notebook; status is ``"ok"`` or the error.
+        ``(name, seconds, status)`` per notebook; status is ``"ok"``, ``"ok (second
+        try: ...)"`` or the error.
     """
     import nbformat
     from nbclient import NotebookClient
+    from nbclient.exceptions import CellTimeoutError, DeadKernelError
 
+    if timeout is None:
+        timeout = 300 if smoke else 1800
     paths = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
     if only:
         paths = [p for p in paths if any(p.name.startswith(o) for o in only)]
@@ -55,19 +64,28 @@ def execute_notebooks(
     results = []
     try:
         for path in paths:
-            nb = nbformat.read(path, as_version=4)
-            client = NotebookClient(
-                nb,
-                timeout=timeout,
-                kernel_name="python3",
-                resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
-            )
             t0 = time.perf_counter()
-            status = "ok"
-            try:
-                client.execute()
-            except Exception as exc:  # noqa: BLE001 - reported per notebook
-                status = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1][:200]}"
+            status, retried = "ok", ""
+            for attempt in (1, 2):
+                nb = nbformat.read(path, as_version=4)
+                client = NotebookClient(
+                    nb,
+                    timeout=timeout,
+                    kernel_name="python3",
+                    resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
+                )
+                try:
+                    client.execute()
+                    status = f"ok (second try: {retried})" if retried else "ok"
+                    break
+                except (CellTimeoutError, DeadKernelError) as exc:
+                    status = _short_error(exc)
+                    if attempt == 1:
+                        retried = type(exc).__name__
+                        print(f"  {path.name}: {status}; running it again", flush=True)
+                except Exception as exc:  # noqa: BLE001 - reported per notebook
+                    status = _short_error(exc)
+                    break
             dt = time.perf_counter() - t0
             nbformat.write(nb, out_dir / path.name)
             print(f"  {path.name:<45s} {dt:7.1f} s  {status}", flush=True)
@@ -80,10 +98,15 @@ def execute_notebooks(
     return results
 
 
+def _short_error(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines() or [""]
+    return f"{type(exc).__name__}: {lines[-1][:200]}"
+
+
 def _notebooks_cmd(args: argparse.Namespace) -> int:
     print(f"executing notebooks into {args.out} ({'smoke' if args.smoke else 'default'} mode)")
     res = execute_notebooks(Path(args.out), smoke=args.smoke, only=args.only)
-    failed = [r for r in res if r[2] != "ok"]
+    failed = [r for r in res if not r[2].startswith("ok")]
     return 1 if failed else 0
 
 

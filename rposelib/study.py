@@ -438,7 +438,7 @@ def run_study(args: argparse.Namespace) -> int:
             f"| {n} | {s:.1f} | {st} |\n" for n, s, st in res
         )
         md.append(f"## Notebooks ({mode} mode, executed into `notebooks/`)\n\n" + nb_md)
-        status = 1 if any(st != "ok" for _, _, st in res) else 0
+        status = 1 if any(not st.startswith("ok") for _, _, st in res) else 0
         stage("notebooks", t0)
 
     print("[6/6] report", flush=True)

@@ -54,3 +54,35 @@ def test_training_on_a_missing_device_is_a_clear_error(tmp_path, capsys, command
         msg = capsys.readouterr().err
     assert repr(device) in msg
     assert not (tmp_path / "out").exists()  # nothing made before the check
+
+
+def test_a_notebook_that_times_out_runs_once_more(tmp_path, monkeypatch, capsys):
+    import nbclient
+    from nbclient.exceptions import CellTimeoutError
+
+    calls = []
+
+    def flaky(self, **kw):
+        calls.append(1)
+        if len(calls) == 1:
+            raise CellTimeoutError("A cell timed out while it was being executed")
+        return self.nb
+
+    monkeypatch.setattr(nbclient.NotebookClient, "execute", flaky)
+    res = execute_notebooks(tmp_path, smoke=True, only=["00"])
+    assert len(calls) == 2
+    assert res[0][2] == "ok (second try: CellTimeoutError)"
+    assert (tmp_path / res[0][0]).is_file()
+    assert "running it again" in capsys.readouterr().out
+
+
+def test_a_notebook_that_times_out_twice_is_reported(tmp_path, monkeypatch):
+    import nbclient
+    from nbclient.exceptions import CellTimeoutError
+
+    def hangs(self, **kw):
+        raise CellTimeoutError("A cell timed out while it was being executed")
+
+    monkeypatch.setattr(nbclient.NotebookClient, "execute", hangs)
+    res = execute_notebooks(tmp_path, smoke=True, only=["00"])
+    assert res[0][2].startswith("CellTimeoutError")
