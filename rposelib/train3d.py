@@ -128,6 +128,18 @@ class TrainConfig:
 #: Values of fields that checkpoints written before the field existed were trained with.
 _LEGACY_DEFAULTS: dict[str, Any] = {"loss_beta": 1.0}
 
+
+def _config_changes(saved: dict[str, Any], config: TrainConfig) -> dict[str, tuple[Any, Any]]:
+    """Fields (but ``epochs``) where a checkpoint's saved training config differs from
+    ``config``: name -> (saved, requested); a field the checkpoint lacks has its legacy value."""
+    out = {}
+    for k, v in config.to_dict().items():
+        old = saved.get(k, _LEGACY_DEFAULTS.get(k))
+        if k != "epochs" and old != v:
+            out[k] = (old, v)
+    return out
+
+
 #: The paper's setting.
 PAPER = TrainConfig(width=2048, epochs=200, lr_halve_every=20, setting="paper")
 #: The compact CPU default (see the module docstring).
@@ -270,11 +282,7 @@ def train_regressor(
         model, ck = load_regressor(ckpt_path, return_checkpoint=True)
         extra = ck.get("extra") or {}
         saved = extra.get("train_config", {})
-        mismatch = {
-            k: (saved.get(k), v)
-            for k, v in config.to_dict().items()
-            if k != "epochs" and saved.get(k, _LEGACY_DEFAULTS.get(k)) != v
-        }
+        mismatch = _config_changes(saved, config)
         if mismatch:
             raise CheckpointError(
                 f"cannot resume from {ckpt_path}: its training config differs in {mismatch} "
@@ -622,11 +630,7 @@ def train_variants(
             old_ck = load_checkpoint(ck, kind="regressor")
             old = old_ck.get("trained_on") or {}
             saved = (old_ck.get("extra") or {}).get("train_config", {})
-            changed = [
-                k
-                for k, val in cfg.to_dict().items()
-                if k != "epochs" and saved.get(k, _LEGACY_DEFAULTS.get(k)) != val
-            ]
+            changed = _config_changes(saved, cfg)
             if old.get("data_key") != prov["data_key"]:
                 print(f"{ck}: trained on other pairs; training {v} from scratch")
                 res = False
