@@ -523,29 +523,20 @@ def _save(
     prov = dict(trained_on or {})
     prov.update({"epochs_done": epoch, "seed": cfg.seed, "init": init})
     extra = {"history": history, "epoch": epoch}
-    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
-    save_checkpoint(out, model.arch, config, state, trained_on=prov, extra=extra, kind="pose2d")
-    extra_state = dict(extra, optimizer=_to_cpu(opt.state_dict()))
+    # save_checkpoint writes CPU copies of every tensor (model and optimiser state)
+    save_checkpoint(
+        out, model.arch, config, model.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
+    )
+    extra_state = dict(extra, optimizer=opt.state_dict())
     save_checkpoint(
         state_path(out),
         model.arch,
         config,
-        state,
+        model.state_dict(),
         trained_on=prov,
         extra=extra_state,
         kind="pose2d-state",
     )
-
-
-def _to_cpu(obj: Any) -> Any:
-    """``obj`` with every tensor inside it moved to the CPU (optimiser states)."""
-    if isinstance(obj, torch.Tensor):
-        return obj.detach().cpu()
-    if isinstance(obj, dict):
-        return {k: _to_cpu(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_to_cpu(v) for v in obj)
-    return obj
 
 
 def load_history(path: str | Path) -> dict[str, Any]:
