@@ -172,3 +172,48 @@ def test_finalize_checkpoint(samples, tmp_path):
     assert ck["trained_on"]["stage"] == "test" and "optimizer" not in ck["extra"]
     det = Detector.from_checkpoint(tmp_path / "pub.pt")
     assert det.params.to_dict() == res["grouping"] and det.flip_test == res["flip_test"]
+
+
+def _max_diff(a: torch.nn.Module | dict, b: torch.nn.Module | dict) -> float:
+    sa = a if isinstance(a, dict) else a.state_dict()
+    sb = b if isinstance(b, dict) else b.state_dict()
+    return max(
+        float((x.double() - y.double()).abs().max())
+        for x, y in zip(sa.values(), sb.values(), strict=True)
+        if x.dtype.is_floating_point
+    )
+
+
+def test_weight_average_is_published_and_raw_weights_kept(samples, tmp_path):
+    raw, _ = train(tiny_cfg(), samples, None, progress=False, log=None)
+    avg, _ = train(
+        tiny_cfg(ema=0.5), samples, None, out=tmp_path / "e.pt", progress=False, log=None
+    )
+    st = load_checkpoint(state_path(tmp_path / "e.pt"), kind="pose2d-state")
+    # the average does not change the training trajectory: the state keeps the raw weights
+    assert _max_diff(raw, st["state_dict"]) == 0.0
+    # ...and the model file and the returned model hold the average, which lags the raw weights
+    pub = load_checkpoint(tmp_path / "e.pt", kind="pose2d")["state_dict"]
+    assert _max_diff(avg, pub) == 0.0
+    assert _max_diff(avg, st["extra"]["ema"]) == 0.0
+    assert _max_diff(avg, raw) > 0.0
+    # a tiny decay follows the raw weights
+    follow, _ = train(tiny_cfg(ema=1e-9), samples, None, progress=False, log=None)
+    assert _max_diff(follow, raw) < 1e-5
+
+
+def test_weight_average_resumes_exactly(samples, tmp_path):
+    full, _ = train(tiny_cfg(ema=0.9), samples, None, progress=False, log=None)
+    cfg = tiny_cfg(ema=0.9, stop_after=1)
+    train(cfg, samples, None, out=tmp_path / "r.pt", progress=False, log=None)
+    again, _ = train(
+        tiny_cfg(ema=0.9), samples, None, out=tmp_path / "r.pt", resume=True,
+        progress=False, log=None,
+    )  # fmt: skip
+    assert _max_diff(full, again) == 0.0
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.0, 2.0])
+def test_weight_average_decay_out_of_range(samples, bad):
+    with pytest.raises(ConfigError, match="ema"):
+        train(tiny_cfg(ema=bad), samples, None, progress=False, log=None)

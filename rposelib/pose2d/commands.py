@@ -99,6 +99,13 @@ def register(subparsers: Any) -> None:
         "--stop-after", type=int, default=None, help="end this run after epoch N (resumable)"
     )
     p.add_argument(
+        "--ema",
+        type=float,
+        default=0.0,
+        help="decay of a moving average of the weights, e.g. 0.999 (0 = off); "
+        "the model file then holds the average",
+    )
+    p.add_argument(
         "--cache", default=None, help="npz of the prepared --synth frames (made if missing)"
     )
     p.add_argument("--no-progress", action="store_true")
@@ -147,6 +154,7 @@ def run_train2d(args: argparse.Namespace) -> int:
         steps_per_epoch=args.steps_per_epoch,
         pos_weight=args.pos_weight,
         stop_after=args.stop_after,
+        ema=args.ema,
     )
     progress = not args.no_progress
     t0 = time.perf_counter()

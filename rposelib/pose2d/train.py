@@ -30,6 +30,7 @@ beside it adds the optimiser state for ``resume``.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -100,6 +101,12 @@ class TrainConfig:
             fewer steps).
         stop_after: end this run after this epoch (the schedule still spans
             ``epochs``; continue later with ``resume``).
+        ema: decay of an exponential moving average of the weights, updated
+            after every step (0 = off). When on, validation, the model file and
+            the returned model use the averaged weights; the state file keeps
+            the raw weights (``state_dict``) and the average (``extra["ema"]``).
+            The first steps use ``min(ema, (1 + t) / (10 + t))`` at step ``t`` of
+            the run so that the average forgets its starting point quickly.
     """
 
     arch: str = "mpm"
@@ -123,6 +130,7 @@ class TrainConfig:
     steps_per_epoch: int | None = None
     pos_weight: float = 1.0
     stop_after: int | None = None
+    ema: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -317,6 +325,19 @@ def state_path(out: str | Path) -> Path:
     return out.with_name(out.stem + ".state.pt")
 
 
+@torch.no_grad()
+def _ema_update(avg: PoseCNN, model: PoseCNN, decay: float) -> None:
+    """``avg <- decay * avg + (1 - decay) * model`` over parameters and float buffers.
+
+    Integer buffers (BatchNorm's step counter) are copied.
+    """
+    for a, m in zip(avg.state_dict().values(), model.state_dict().values(), strict=True):
+        if a.dtype.is_floating_point:
+            a.lerp_(m, 1.0 - decay)
+        else:
+            a.copy_(m)
+
+
 def _grouping_for(cfg: TrainConfig) -> GroupingParams:
     return GroupingParams()
 
@@ -351,7 +372,8 @@ def train(
             model is on the CPU.
 
     Returns:
-        ``(model, history)``; ``history`` has per-epoch ``loss``, ``val_loss``,
+        ``(model, history)`` (the averaged weights when ``cfg.ema`` is on);
+        ``history`` has per-epoch ``loss``, ``val_loss``,
         ``fscore`` (dict per validation set), ``lr``, ``seconds``, and the loss
         of every step in ``step_loss``.
     """
@@ -359,6 +381,8 @@ def train(
         raise ValueRangeError("no training frames")
     if cfg.epochs < 1 or cfg.batch_size < 1:
         raise ConfigError(f"epochs and batch_size must be >= 1, got {cfg.epochs}, {cfg.batch_size}")
+    if not 0.0 <= cfg.ema < 1.0:
+        raise ConfigError(f"ema (weight-average decay) must be in [0, 1), got {cfg.ema}")
     torch.set_num_threads(max(1, int(cfg.threads)))
     torch.manual_seed(cfg.seed)
     say = log or (lambda _m: None)
@@ -392,7 +416,17 @@ def train(
         history = {k: list(v) for k, v in st["extra"]["history"].items()}
         history.setdefault("step_loss", [])
         start_epoch = int(st["extra"]["epoch"])
+        ema_state = st["extra"].get("ema")
         say(f"resumed from {state_path(out)} after epoch {start_epoch}")
+    else:
+        ema_state = None
+    avg: PoseCNN | None = None
+    if cfg.ema > 0:
+        avg = copy.deepcopy(model).eval()
+        if ema_state is not None:
+            avg.load_state_dict(ema_state)
+        for p in avg.parameters():
+            p.requires_grad_(False)
     stride = int(model.stride)
     n = len(train_samples)
     steps = math.ceil(n / cfg.batch_size)
@@ -429,6 +463,9 @@ def train(
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if avg is not None:
+                t = epoch * steps + k
+                _ema_update(avg, model, min(cfg.ema, (1.0 + t) / (10.0 + t)))
             losses.append(float(loss.detach()))
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
             if cfg.max_minutes is not None and time.perf_counter() - t_start > 60 * cfg.max_minutes:
@@ -445,7 +482,7 @@ def train(
             or (cfg.stop_after is not None and epoch + 1 >= cfg.stop_after)
         )
         if (epoch + 1) % max(1, cfg.val_every) == 0 or last:
-            vl, fs = _validate(model, cfg, val_canvases, val_frames, device)
+            vl, fs = _validate(avg or model, cfg, val_canvases, val_frames, device)
         else:
             vl, fs = float("nan"), {}
         history["val_loss"].append(vl)
@@ -456,13 +493,15 @@ def train(
             f"{', ' + fs_txt if fs_txt else ''} ({history['seconds'][-1]:.0f} s)"
         )
         if out is not None:
-            _save(out, model, opt, cfg, history, epoch + 1, trained_on, init_info)
+            _save(out, model, opt, cfg, history, epoch + 1, trained_on, init_info, avg)
         if stop:
             say(f"stopped after {cfg.max_minutes} min budget")
             break
         if cfg.stop_after is not None and epoch + 1 >= cfg.stop_after:
             say(f"stopped after epoch {epoch + 1} (--stop-after); continue with resume")
             break
+    if avg is not None:
+        return avg.cpu(), history
     model.eval()
     return model.cpu(), history
 
@@ -513,7 +552,9 @@ def _save(
     epoch: int,
     trained_on: dict[str, Any] | None,
     init: str | None,
+    avg: PoseCNN | None = None,
 ) -> None:
+    """The model file (the averaged weights if any) and the state file (raw weights)."""
     config = {
         "model": model_config(model),
         "input_scale": cfg.input_scale,
@@ -524,10 +565,13 @@ def _save(
     prov.update({"epochs_done": epoch, "seed": cfg.seed, "init": init})
     extra = {"history": history, "epoch": epoch}
     # save_checkpoint writes CPU copies of every tensor (model and optimiser state)
+    published = avg if avg is not None else model
     save_checkpoint(
-        out, model.arch, config, model.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
+        out, model.arch, config, published.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
     )
     extra_state = dict(extra, optimizer=opt.state_dict())
+    if avg is not None:
+        extra_state["ema"] = avg.state_dict()
     save_checkpoint(
         state_path(out),
         model.arch,
