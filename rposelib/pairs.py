@@ -16,6 +16,16 @@ with pixel noise, occluded joints dropped, a few random drop-outs: a stand-in
 for a detector) and :class:`DetectorSource` (wraps a 2D detector such as
 ``rposelib.pose2d.detector.Detector``).
 
+Lifting uses :func:`rposelib.lifting.lift_people` with ``lift_options``
+(keyword arguments of :func:`rposelib.lifting.lift`). The default,
+:data:`DEFAULT_LIFT_OPTIONS`, adds one guard the paper does not have: a depth
+reading more than ``max_gap`` metres from the person's median depth is treated
+as a hole (the pixel saw the wall behind or another person in front), so the
+limb prior or the window search fills that joint instead. ``lift_options={}``
+is the paper's plain lifting. The options are part of every cache key and are
+recorded with the regressors trained on the pairs, so the pipeline lifts the
+way its regressor was trained.
+
 Each lifted person is matched to the ground truth of its frame with
 :func:`rposelib.metrics.match_people` (mean joint distance, gate 0.5 m), so a
 source does not need to know which person it found. Unmatched lifted people are
@@ -53,10 +63,33 @@ __all__ = [
     "code_fingerprint",
     "fit_prior_from_frames",
     "PAIRS_VERSION",
+    "DEFAULT_LIFT_OPTIONS",
+    "lift_options_or_default",
 ]
 
 #: Bumped when the pair layout or the matching changes (invalidates caches).
 PAIRS_VERSION = 1
+
+#: How training pairs are lifted unless told otherwise (see the module docstring):
+#: readings farther than ``max_gap`` metres from the person's median depth are holes.
+#: Measured on Panoptic-style frames (MPM detections, R-Pose): see ``data/README.md``.
+DEFAULT_LIFT_OPTIONS: dict[str, Any] = {"max_gap": 0.5}
+
+
+def lift_options_or_default(lift_options: dict[str, Any] | None) -> dict[str, Any]:
+    """``lift_options`` as a new dict, or :data:`DEFAULT_LIFT_OPTIONS` for None.
+
+    Raises:
+        ConfigError: an option :func:`rposelib.lifting.lift` does not take.
+    """
+    from rposelib.errors import ConfigError
+
+    opts = dict(DEFAULT_LIFT_OPTIONS if lift_options is None else lift_options)
+    allowed = {"window", "max_window", "window_metres", "max_gap"}
+    bad = sorted(set(opts) - allowed)
+    if bad:
+        raise ConfigError(f"unknown lifting option(s) {bad}; expected some of {sorted(allowed)}")
+    return opts
 
 
 class KeypointSource(Protocol):
@@ -323,6 +356,7 @@ def build_lifted_set(
     gate: float = 0.5,
     progress: bool = True,
     keypoints: Sequence[np.ndarray] | None = None,
+    lift_options: dict[str, Any] | None = None,
 ) -> LiftedSet:
     """Detect, lift and match every person of ``frames``.
 
@@ -335,6 +369,8 @@ def build_lifted_set(
         progress: show a tqdm bar.
         keypoints: the source's output for ``frames`` if already computed (then the
             source is not called; it still names the set).
+        lift_options: keyword arguments of :func:`rposelib.lifting.lift`
+            (None = :data:`DEFAULT_LIFT_OPTIONS`, ``{}`` = the paper's plain lifting).
 
     Returns:
         The :class:`LiftedSet`.
@@ -344,6 +380,7 @@ def build_lifted_set(
 
     if mode not in ("prior", "dummy"):
         raise ValueRangeError(f"lifting mode must be 'prior' or 'dummy', got {mode!r}")
+    opts = lift_options_or_default(lift_options)
     if keypoints is None:
         keypoints = source(frames)
     if len(keypoints) != len(frames):
@@ -360,14 +397,14 @@ def build_lifted_set(
         kp_all = np.concatenate([np.asarray(k, np.float32).reshape(-1, J, 3) for k in keypoints])
         fi = np.concatenate([np.full(len(k), i, np.int64) for i, k in enumerate(keypoints)])
         depth = np.stack([f.depth for f in frames])
-        lp = lift_people(kp_all, depth, frames[0].camera, prior, mode=mode, frame_index=fi)
+        lp = lift_people(kp_all, depth, frames[0].camera, prior, mode=mode, frame_index=fi, **opts)
         pts, conf, det, rec = _lifted_fields(lp)
         pframe = np.asarray(lp.frame_index, np.int64)
     elif n_in:
         parts = []
         for i, (fr, kp) in enumerate(zip(frames, keypoints, strict=True)):
             if len(kp):
-                lp = lift_people(kp, fr.depth, fr.camera, prior, mode=mode)
+                lp = lift_people(kp, fr.depth, fr.camera, prior, mode=mode, **opts)
                 parts.append((*_lifted_fields(lp), np.full(lp.num_people, i, np.int64)))
         if parts:
             pts, conf, det, rec, pframe = (np.concatenate(x) for x in zip(*parts, strict=True))
@@ -407,7 +444,13 @@ def build_lifted_set(
         gt_valid=cat(G["valid"], (J,), bool),
         gt_frame=cat(G["frame"], (), np.int64),
         n_frames=len(frames),
-        info={"source": source.name, "source_config": source.config(), "mode": mode, "gate": gate},
+        info={
+            "source": source.name,
+            "source_config": source.config(),
+            "mode": mode,
+            "gate": gate,
+            "lift_options": opts,
+        },
     )
     out.info.update(
         n_detected_people=int(n_in),
@@ -515,6 +558,7 @@ def synth_lifted_sets(
     cache_dir: str | os.PathLike | None = None,
     chunk: int = 250,
     progress: bool = True,
+    lift_options: dict[str, Any] | None = None,
 ) -> dict[str, LiftedSet]:
     """Generate synthetic frames chunk by chunk, detect once, lift in every mode, cache.
 
@@ -522,13 +566,15 @@ def synth_lifted_sets(
     and are dropped once lifted, so memory stays bounded. Each mode's set is cached as
     ``<cache_dir>/<preset>-<mode>-<n_frames>-<hash>.npz``; the hash covers the code
     (:func:`code_fingerprint`), the preset,
-    frame count, seed, chunk size, the source's config, the prior and the mode.
+    frame count, seed, chunk size, the source's config, the prior, the lifting options
+    (``lift_options``, see :func:`build_lifted_set`) and the mode.
 
     Returns:
         mode -> :class:`LiftedSet`.
     """
     from rposelib import synth
 
+    opts = lift_options_or_default(lift_options)
     base = {
         "code": code_fingerprint(),
         "synth": preset,
@@ -537,6 +583,7 @@ def synth_lifted_sets(
         "chunk": chunk,
         "source": source.config(),
         "prior": prior_fingerprint(prior),
+        "lift_options": opts,
     }
     paths = {
         m: (
@@ -563,7 +610,9 @@ def synth_lifted_sets(
         kps = source(frames)
         for m in todo:
             parts[m].append(
-                build_lifted_set(frames, source, prior, m, progress=False, keypoints=kps)
+                build_lifted_set(
+                    frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
+                )
             )
     for m in todo:
         ls = LiftedSet.concatenate(parts[m])

@@ -134,7 +134,10 @@ class Pipeline:
         prior: a fitted :class:`rposelib.prior.LimbPrior` (not needed by ``rpose_noprior``).
         regressor: a :class:`rposelib.regressor.PoseRegressor` (``None`` for ``"lifted"``).
         variant: one of :data:`PIPELINE_VARIANTS`; it must agree with the regressor's.
-        lift_options: keyword arguments for :func:`rposelib.lifting.lift` (window sizes...).
+        lift_options: keyword arguments for :func:`rposelib.lifting.lift` (window sizes,
+            ``max_gap``...); None = the paper's plain lifting. Lift the way the
+            regressor's training pairs were lifted: :meth:`from_pretrained` reads that
+            from the regressor checkpoint.
     """
 
     def __init__(
@@ -175,6 +178,7 @@ class Pipeline:
         prior: str | os.PathLike | None = None,
         regressor: str | os.PathLike | None = None,
         device: str = "cpu",
+        lift_options: dict | None = None,
     ) -> Pipeline:
         """Build a pipeline from checkpoint files (default: the ones shipped in ``data/``).
 
@@ -183,7 +187,12 @@ class Pipeline:
             setting: ``"itop"`` or ``"panoptic"``: which shipped prior and regressor to use.
             detector, prior, regressor: paths that replace the defaults.
             device: torch device of the 2D CNN.
+            lift_options: replace the lifting options; by default those the regressor's
+                training pairs were lifted with (``trained_on["lift_options"]`` of its
+                checkpoint; none recorded = plain lifting), and for ``"lifted"``
+                :data:`rposelib.pairs.DEFAULT_LIFT_OPTIONS`.
         """
+        from rposelib.pairs import DEFAULT_LIFT_OPTIONS
         from rposelib.pose2d.detector import Detector
         from rposelib.prior import LimbPrior
         from rposelib.regressor import load_regressor
@@ -192,9 +201,15 @@ class Pipeline:
         det = Detector.from_checkpoint(detector or paths["detector"], device=device)
         pri = LimbPrior.load(prior or paths["prior"]) if variant != "rpose_noprior" else None
         reg = None
+        opts = dict(DEFAULT_LIFT_OPTIONS)
         if variant != "lifted":
-            reg = load_regressor(regressor or paths["regressor"], variant=variant)
-        return cls(det, pri, reg, variant)
+            reg, ck = load_regressor(
+                regressor or paths["regressor"], variant=variant, return_checkpoint=True
+            )
+            opts = dict((ck.get("trained_on") or {}).get("lift_options") or {})
+        if lift_options is not None:
+            opts = dict(lift_options)
+        return cls(det, pri, reg, variant, lift_options=opts)
 
     # -- running -----------------------------------------------------------------------
     def _check(self, depth: np.ndarray | Sequence[np.ndarray], camera: Camera) -> np.ndarray:

@@ -3,7 +3,9 @@
 ``rpose train3d --variant rpose|rpose_conf|rpose_noprior|creg|all`` generates the
 synthetic training frames (``rposelib.synth``), runs the 2D keypoint source on
 them (the pretrained detector when ``data/pose2d/mpm*.pt`` exists, else noisy
-ground truth; ``--keypoints``), lifts them with and without the limb prior,
+ground truth; ``--keypoints``), lifts them with and without the limb prior
+(readings farther than ``--max-gap`` metres from the person's depth count as holes;
+``--max-gap 0`` is the paper's plain lifting),
 caches the pairs in ``build/pairs/`` and trains the variants (compact CPU
 setting by default, ``--paper`` for the paper's). Checkpoints go to
 ``build/regressor/<setting>-<variant>.pt`` beside the fitted ``prior.npz``.
@@ -49,6 +51,29 @@ def _add_data_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
     p.add_argument("--seed", type=int, default=0, help="seed of data and training")
     p.add_argument("--cache", default=str(BUILD_DIR / "pairs"), help="pair cache folder")
+
+
+def lift_options_from_args(max_gap: float | None) -> dict | None:
+    """``--max-gap`` as lifting options: None = the default, 0 = off (the paper's lifting)."""
+    if max_gap is None:
+        return None
+    if not max_gap >= 0:
+        raise ConfigError(f"--max-gap must be >= 0 metres (0 = off), got {max_gap}")
+    return {} if max_gap == 0 else {"max_gap": float(max_gap)}
+
+
+def _lift_options_of(infos: dict[str, dict]) -> dict:
+    """The lifting options the loaded regressors were trained with (one set for all).
+
+    Checkpoints written before the options were recorded were trained on plain lifting.
+    """
+    found = {repr(sorted((i.get("lift_options") or {}).items())): i for i in infos.values()}
+    if len(found) > 1:
+        raise ConfigError(
+            "the regressors were trained on pairs lifted with different options: "
+            + "; ".join(f"{v}: {i.get('lift_options') or {}}" for v, i in infos.items())
+        )
+    return dict(next(iter(infos.values())).get("lift_options") or {}) if infos else {}
 
 
 def _train_cmd(args: argparse.Namespace) -> int:
@@ -99,8 +124,16 @@ def _train_cmd(args: argparse.Namespace) -> int:
         f"{base.lr_halve_every}"
     )
     exp = prepare_synth_experiment(
-        args.preset, n_train, n_val, n_test, args.seed, source, args.cache
+        args.preset,
+        n_train,
+        n_val,
+        n_test,
+        args.seed,
+        source,
+        args.cache,
+        lift_options=lift_options_from_args(args.max_gap),
     )
+    print(f"lifting options: {exp.lift_options or 'none (plain lifting)'}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exp.prior.save(out / "prior.npz")
@@ -192,6 +225,7 @@ def _eval_cmd(args: argparse.Namespace) -> int:
     else:
         source = make_source(args.keypoints, args.detector, seed=args.seed)
     modes = tuple(sorted({VARIANTS[v]["lifting"] for v in models} | {"prior"}))
+    lift_options = _lift_options_of(infos)  # lift as the regressors' training pairs were
     if args.itop or args.tiny:
         if args.itop:
             from rposelib.datasets.itop import ITOPDataset, itop_paths
@@ -209,12 +243,13 @@ def _eval_cmd(args: argparse.Namespace) -> int:
             "frames": frames_fingerprint(frames),
             "source": source.config(),
             "prior": str(prior_path),
+            "lift_options": lift_options,
         }
         sets = {
             m: cached_lifted_set(
                 args.cache,
                 {**key, "mode": m},
-                lambda m=m: build_lifted_set(frames, source, prior, m),
+                lambda m=m: build_lifted_set(frames, source, prior, m, lift_options=lift_options),
                 label=f"eval-{m}",
             )[0]
             for m in modes
@@ -233,6 +268,7 @@ def _eval_cmd(args: argparse.Namespace) -> int:
             prior,
             modes=modes,
             cache_dir=args.cache,
+            lift_options=lift_options,
         )
         title = (
             f"synthetic {args.preset} test, {n_test} frames, seed {args.seed + SPLIT_SEEDS['test']}"
@@ -240,7 +276,10 @@ def _eval_cmd(args: argparse.Namespace) -> int:
     from rposelib.train3d import variant_tables
 
     tables = variant_tables(models, sets)
-    text = _print_tables(tables, f"{title}; 2D source {source.name}; models {folder}")
+    text = _print_tables(
+        tables,
+        f"{title}; 2D source {source.name}; lifting {lift_options or 'plain'}; models {folder}",
+    )
     if args.markdown:
         Path(args.markdown).write_text(text)
     return 0
@@ -292,6 +331,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="smooth-L1 switch point, standardised units (default 0.05)",
+    )
+    p.add_argument(
+        "--max-gap",
+        type=float,
+        default=None,
+        help="lifting guard, metres: depth readings farther than this from the person's "
+        "median depth count as holes (default 0.5; 0 = off, the paper's lifting)",
     )
     p.add_argument("--n-train", type=int, default=None, help="training frames (default 8000)")
     p.add_argument("--n-val", type=int, default=500)

@@ -171,7 +171,7 @@ def train_detector(out: Path, minutes: float, seed: int, smoke: bool, device: st
 
 def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any, dict, dict, dict]:
     """Prior and lifted sets (train, val, test) from the real dataset of ``setting``."""
-    from rposelib.pairs import LiftedSet, build_lifted_set
+    from rposelib.pairs import DEFAULT_LIFT_OPTIONS, LiftedSet, build_lifted_set
     from rposelib.prior import LimbPrior
 
     limit = args.max_real_frames
@@ -197,7 +197,16 @@ def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any
             frames = [ds[int(i)] for i in idx[s : s + 200]]
             kps = source(frames)
             for mode in out:
-                out[mode].append(build_lifted_set(frames, source, prior, mode, keypoints=kps))
+                out[mode].append(
+                    build_lifted_set(
+                        frames,
+                        source,
+                        prior,
+                        mode,
+                        keypoints=kps,
+                        lift_options=DEFAULT_LIFT_OPTIONS,
+                    )
+                )
         return {m: LiftedSet.concatenate(v) for m, v in out.items()}
 
     n_tr = len(train) if limit is None else min(limit, len(train))
@@ -216,6 +225,7 @@ def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any
 def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) -> dict:
     """Pairs, four trained variants and the Table 2 analogue of one setting."""
     from rposelib.metrics import tables_to_markdown
+    from rposelib.pairs import DEFAULT_LIFT_OPTIONS
     from rposelib.regressor import VARIANTS
     from rposelib.train3d import (
         COMPACT,
@@ -237,7 +247,14 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
     t0 = time.perf_counter()
     if real:
         prior, tr, va, te = _real_sets(setting, args, source)
-        exp = Experiment(prior=prior, source=source.name, train=tr, val=va, test=te)
+        exp = Experiment(
+            prior=prior,
+            source=source.name,
+            train=tr,
+            val=va,
+            test=te,
+            lift_options=dict(DEFAULT_LIFT_OPTIONS),
+        )
         data = f"real {setting} data"
     else:
         n_train, n_val, n_test = args.frames or (SMOKE_FRAMES if smoke else DEFAULT_FRAMES)[setting]
@@ -267,6 +284,7 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
     md = (
         f"Test set: {data}. 2D source: {exp.source}. Regressors: {base.setting} setting "
         f"(width {base.width}, {base.num_blocks} blocks, {base.epochs} epochs). "
+        f"Lifting options: {exp.lift_options or 'none (plain lifting)'}. "
         f"People: {report.summary()}.\n\n"
         + tables_to_markdown(tables, "ap")
         + "\n"

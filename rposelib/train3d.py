@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -506,6 +506,8 @@ class Experiment:
         prior: the limb prior (fitted on ground-truth training poses).
         source: the keypoint source's name.
         train, val, test: mode (``"prior"``, ``"dummy"``) -> LiftedSet.
+        lift_options: keyword arguments of :func:`rposelib.lifting.lift` the sets were
+            lifted with (recorded with the regressors trained on them).
     """
 
     prior: Any
@@ -513,6 +515,7 @@ class Experiment:
     train: dict[str, Any]
     val: dict[str, Any]
     test: dict[str, Any]
+    lift_options: dict[str, Any] = field(default_factory=dict)
 
     def pairs(self, split: str, variant: str) -> PairData:
         """Training pairs of ``split`` for ``variant`` (its lifting mode)."""
@@ -559,6 +562,7 @@ def prepare_synth_experiment(
     n_prior: int = 500,
     progress: bool = True,
     prior: Any = None,
+    lift_options: dict[str, Any] | None = None,
 ) -> Experiment:
     """Generate, detect, lift and cache the synthetic train / val / test sets.
 
@@ -566,11 +570,13 @@ def prepare_synth_experiment(
     streams of ``rposelib.synth`` disjoint from each other and from the embedded tiny sets,
     which use seeds 1-4). The limb prior is ``prior`` if given, else the shipped
     ``data/prior/<preset>_synth.npz`` (the one the pipeline uses), else one fitted on
-    ``n_prior`` frames of seed ``seed + 100``. Cached under ``cache_dir`` (default
+    ``n_prior`` frames of seed ``seed + 100``. ``lift_options`` go to
+    :func:`rposelib.lifting.lift` (None = :data:`rposelib.pairs.DEFAULT_LIFT_OPTIONS`,
+    ``{}`` = the paper's plain lifting). Cached under ``cache_dir`` (default
     ``build/pairs``) keyed by every input, so a second call is a load.
     """
     from rposelib.config import BUILD_DIR
-    from rposelib.pairs import synth_lifted_sets
+    from rposelib.pairs import lift_options_or_default, synth_lifted_sets
 
     cache = Path(cache_dir) if cache_dir is not None else BUILD_DIR / "pairs"
     source = source if source is not None else make_source("auto")
@@ -578,13 +584,22 @@ def prepare_synth_experiment(
         prior = shipped_prior(preset)
     if prior is None:
         prior = fit_synth_prior(preset, n_prior, seed + 100, cache)
-    kw = dict(source=source, prior=prior, modes=modes, cache_dir=cache, progress=progress)
+    opts = lift_options_or_default(lift_options)
+    kw = dict(
+        source=source,
+        prior=prior,
+        modes=modes,
+        cache_dir=cache,
+        progress=progress,
+        lift_options=opts,
+    )
     return Experiment(
         prior=prior,
         source=source.name,
         train=synth_lifted_sets(preset, n_train, seed + SPLIT_SEEDS["train"], **kw),
         val=synth_lifted_sets(preset, n_val, seed + SPLIT_SEEDS["val"], **kw),
         test=synth_lifted_sets(preset, n_test, seed + SPLIT_SEEDS["test"], **kw),
+        lift_options=opts,
     )
 
 
@@ -621,6 +636,7 @@ def train_variants(
         prov = {
             "source": experiment.source,
             "lifting": mode,
+            "lift_options": dict(experiment.lift_options),
             "n_train_pairs": len(experiment.pairs("train", v)),
             "data_key": hashlib.sha256(data_key.encode()).hexdigest()[:16],
             **(trained_on or {}),

@@ -6,15 +6,17 @@ import numpy as np
 import pytest
 
 from rposelib.camera import ITOP_XTION
-from rposelib.errors import DataFormatError
+from rposelib.errors import ConfigError, DataFormatError
 from rposelib.frames import Frame, Person
 from rposelib.pairs import (
+    DEFAULT_LIFT_OPTIONS,
     DetectorSource,
     LiftedSet,
     NoisyGroundTruth2D,
     build_lifted_set,
     cached_lifted_set,
     frames_fingerprint,
+    synth_lifted_sets,
 )
 from rposelib.prior import LimbPrior
 from rposelib.skeleton import NUM_JOINTS
@@ -157,3 +159,34 @@ def test_noisy_gt_source_accepts_integer_drop_rates():
     frames = generate("itop", 2, seed=9)
     kps = NoisyGroundTruth2D(drop_occluded=0, drop_visible=0, seed=0)(frames)
     assert len(kps) == 2 and all(k.shape[1:] == (15, 3) for k in kps)
+
+
+def test_lift_options_guard_a_reading_off_the_person(prior) -> None:
+    frames = _frames(2, seed=6)
+    src = NoisyGroundTruth2D(pixel_sigma=0.0, drop_occluded=0.0, drop_visible=0.0)
+    kps = src(frames)
+    for k in kps:
+        k[0, 6, 0] -= 30.0  # the right hand's keypoint slips off the body onto the wall
+    plain = build_lifted_set(frames, src, prior, progress=False, keypoints=kps, lift_options={})
+    guarded = build_lifted_set(frames, src, prior, progress=False, keypoints=kps)
+    assert plain.info["lift_options"] == {}
+    assert guarded.info["lift_options"] == DEFAULT_LIFT_OPTIONS == {"max_gap": 0.5}
+    body = np.median(plain.lifted[:, [0, 1, 8], 2], axis=1)  # head, neck, torso
+    # plain lifting reads the wall 6 m away; the guard keeps the hand near the person
+    assert np.all(plain.lifted[:, 6, 2] > 5.5)
+    assert np.all(np.abs(guarded.lifted[:, 6, 2] - body) < 0.5)
+    # the other joints are untouched
+    np.testing.assert_array_equal(plain.lifted[:, :6], guarded.lifted[:, :6])
+    with pytest.raises(ConfigError, match="max_gapp"):
+        build_lifted_set(frames, src, prior, keypoints=kps, lift_options={"max_gapp": 1.0})
+
+
+def test_synth_lifted_sets_cache_per_lift_options(tmp_path, prior) -> None:
+    src = NoisyGroundTruth2D(seed=0)
+    kw = dict(source=src, prior=prior, modes=("prior",), cache_dir=tmp_path, progress=False)
+    a = synth_lifted_sets("itop", 2, 5, lift_options={}, **kw)["prior"]
+    b = synth_lifted_sets("itop", 2, 5, **kw)["prior"]
+    assert len(list(tmp_path.glob("itop-prior-2-*.npz"))) == 2
+    assert a.info["key"]["lift_options"] == {} and b.info["key"]["lift_options"] == {"max_gap": 0.5}
+    again = synth_lifted_sets("itop", 2, 5, **kw)["prior"]  # a load, not a rebuild
+    np.testing.assert_array_equal(again.lifted, b.lifted)

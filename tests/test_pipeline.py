@@ -13,11 +13,12 @@ from rposelib.camera import ITOP_XTION
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, ValueRangeError
 from rposelib.lifting import accept_people
 from rposelib.metrics import evaluate_frames
+from rposelib.pairs import DEFAULT_LIFT_OPTIONS
 from rposelib.pipeline import STAGES, Pipeline, default_paths
 from rposelib.pose2d.grouping import GroupingParams
 from rposelib.pose2d.targets import make_targets, pad_people
 from rposelib.prior import LimbPrior
-from rposelib.regressor import build_regressor, fit_standardizer
+from rposelib.regressor import build_regressor, fit_standardizer, save_regressor
 from rposelib.synth import generate
 
 torch.set_num_threads(1)
@@ -165,3 +166,15 @@ def test_evaluate_pipeline_scores_every_ground_truth_person(panoptic_frames, pri
     e = ev.errors[matched][ev.visible[matched]]
     assert np.median(e) < 0.15
     assert ev.timings["cnn"] >= 0 and 0 <= ev.table.mAP <= 100
+
+
+def test_from_pretrained_lifts_as_the_regressor_was_trained(itop_frames, tmp_path):
+    path = tmp_path / "r.pt"
+    save_regressor(path, _regressor("rpose", itop_frames), {"lift_options": {"max_gap": 0.7}})
+    assert Pipeline.from_pretrained("rpose", regressor=path).lift_options == {"max_gap": 0.7}
+    over = Pipeline.from_pretrained("rpose", regressor=path, lift_options={})
+    assert over.lift_options == {}
+    old = tmp_path / "old.pt"  # written before the options were recorded: plain lifting
+    save_regressor(old, _regressor("rpose", itop_frames), {"source": "x"})
+    assert Pipeline.from_pretrained("rpose", regressor=old).lift_options == {}
+    assert Pipeline.from_pretrained("lifted").lift_options == DEFAULT_LIFT_OPTIONS

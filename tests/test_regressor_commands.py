@@ -11,7 +11,13 @@ import torch
 from rposelib.errors import ConfigError
 from rposelib.prior import LimbPrior
 from rposelib.regressor import build_regressor, fit_standardizer, load_regressor, save_regressor
-from rposelib.regressor_commands import _variants, load_variants, register
+from rposelib.regressor_commands import (
+    _lift_options_of,
+    _variants,
+    lift_options_from_args,
+    load_variants,
+    register,
+)
 from rposelib.skeleton import NUM_JOINTS
 
 torch.set_num_threads(1)
@@ -64,3 +70,19 @@ def test_load_variants_and_ship(tmp_path) -> None:
     assert "optimizer" not in ck["extra"] and ck["extra"]["stored_half"]
     assert set(load_variants(tmp_path / "dst", "itop")[0]) == {"rpose", "creg"}
     np.testing.assert_allclose(shipped.predict(t), models["rpose"].predict(t), atol=2e-3)
+
+
+def test_max_gap_argument_and_recorded_lift_options() -> None:
+    assert _parser().parse_args(["train3d"]).max_gap is None
+    assert _parser().parse_args(["train3d", "--max-gap", "0.7"]).max_gap == 0.7
+    assert lift_options_from_args(None) is None  # the library default
+    assert lift_options_from_args(0.0) == {}  # off: the paper's plain lifting
+    assert lift_options_from_args(0.7) == {"max_gap": 0.7}
+    with pytest.raises(ConfigError, match="-0.5"):
+        lift_options_from_args(-0.5)
+    # evaluation lifts as the regressors were trained; old checkpoints recorded nothing
+    assert _lift_options_of({"rpose": {}, "creg": {"source": "x"}}) == {}
+    same = {"lift_options": {"max_gap": 0.5}}
+    assert _lift_options_of({"rpose": same, "creg": dict(same)}) == {"max_gap": 0.5}
+    with pytest.raises(ConfigError, match="different options"):
+        _lift_options_of({"rpose": same, "creg": {}})
