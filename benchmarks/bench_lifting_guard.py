@@ -30,10 +30,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from rposelib import synth
 from rposelib.config import BUILD_DIR
 from rposelib.metrics import tables_to_markdown
-from rposelib.pairs import LiftedSet, build_lifted_set
+from rposelib.pairs import LiftedSet, build_lifted_set, synth_chunks
 from rposelib.train3d import (
     COMPACT,
     SPLIT_SEEDS,
@@ -47,16 +46,10 @@ from rposelib.train3d import (
     with_overrides,
 )
 
-CHUNK = 250  # frames per generator call, as rposelib.pairs.synth_lifted_sets
-
 
 def split_frames(preset: str, split: str, n: int) -> list[list]:
     """The frames of one split, chunk by chunk (the streams of the training pairs)."""
-    seed = SPLIT_SEEDS[split]
-    return [
-        synth.generate(preset, min(CHUNK, n - CHUNK * k), seed + 7919 * k)
-        for k in range((n + CHUNK - 1) // CHUNK)
-    ]
+    return list(synth_chunks(preset, n, SPLIT_SEEDS[split]))
 
 
 def detections(preset: str, frames: dict[str, list[list]], cache: Path, source) -> dict:

@@ -38,7 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
@@ -59,6 +59,7 @@ __all__ = [
     "frames_fingerprint",
     "cached_lifted_set",
     "synth_lifted_sets",
+    "synth_chunks",
     "prior_fingerprint",
     "code_fingerprint",
     "fit_prior_from_frames",
@@ -548,6 +549,18 @@ def fit_prior_from_frames(frames: Sequence[Frame]) -> Any:
     return LimbPrior.fit(poses, valid)
 
 
+def synth_chunks(preset: str, n_frames: int, seed: int, chunk: int = 250) -> Iterator[list[Frame]]:
+    """The synthetic frames of a pair stream, chunk by chunk.
+
+    Chunk ``k`` is ``rposelib.synth.generate(preset, n, seed + 7919 * k)`` with ``n`` up to
+    ``chunk``; :func:`synth_lifted_sets` and the benchmarks read the same streams.
+    """
+    from rposelib import synth
+
+    for k in range((n_frames + chunk - 1) // chunk):
+        yield synth.generate(preset, min(chunk, n_frames - k * chunk), seed + 7919 * k)
+
+
 def synth_lifted_sets(
     preset: str,
     n_frames: int,
@@ -572,7 +585,6 @@ def synth_lifted_sets(
     Returns:
         mode -> :class:`LiftedSet`.
     """
-    from rposelib import synth
 
     opts = lift_options_or_default(lift_options)
     base = {
@@ -603,10 +615,13 @@ def synth_lifted_sets(
         return out
     parts: dict[str, list[LiftedSet]] = {m: [] for m in todo}
     n_chunks = (n_frames + chunk - 1) // chunk
-    bar = tqdm(range(n_chunks), desc=f"{preset} pairs {'+'.join(todo)}", disable=not progress)
-    for k in bar:
-        n = min(chunk, n_frames - k * chunk)
-        frames = synth.generate(preset, n, seed + 7919 * k)
+    chunks = tqdm(
+        synth_chunks(preset, n_frames, seed, chunk),
+        total=n_chunks,
+        desc=f"{preset} pairs {'+'.join(todo)}",
+        disable=not progress,
+    )
+    for frames in chunks:
         kps = source(frames)
         for m in todo:
             parts[m].append(
