@@ -105,6 +105,7 @@ def _train_cmd(args: argparse.Namespace) -> int:
         seed=args.seed,
         lr=args.lr,
         loss_beta=args.loss_beta,
+        mirror=args.mirror,
     )
     if smoke:
         base = with_overrides(
@@ -121,7 +122,7 @@ def _train_cmd(args: argparse.Namespace) -> int:
     print(
         f"2D keypoints from: {source.name}; setting {base.setting}: width {base.width}, "
         f"{base.num_blocks} blocks, {base.epochs} epochs, lr halved every "
-        f"{base.lr_halve_every}"
+        f"{base.lr_halve_every}{', mirror augmentation' if base.mirror else ''}"
     )
     exp = prepare_synth_experiment(
         args.preset,
@@ -331,6 +332,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="smooth-L1 switch point, standardised units (default 0.05)",
+    )
+    p.add_argument(
+        "--mirror",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="mirror augmentation: train on pairs and their mirror images (left and right "
+        "swapped, camera x negated); default: the setting's",
     )
     p.add_argument(
         "--max-gap",

@@ -94,6 +94,10 @@ class TrainConfig:
         setting: name of the preset this config came from.
         loss_beta: where the smooth-L1 loss turns from quadratic to linear, in
             standardised units (one training standard deviation per coordinate).
+        mirror: mirror augmentation (the paper has none): each training pair is
+            replaced, with probability 1/2 per step, by its mirror image about the
+            camera's y-z plane (:meth:`PairData.mirrored`), and the standardisation
+            is fitted on both.
     """
 
     variant: str = "rpose"
@@ -108,6 +112,7 @@ class TrainConfig:
     seed: int = 0
     setting: str = "compact"
     loss_beta: float = 0.05
+    mirror: bool = False
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -126,7 +131,7 @@ class TrainConfig:
 
 
 #: Values of fields that checkpoints written before the field existed were trained with.
-_LEGACY_DEFAULTS: dict[str, Any] = {"loss_beta": 1.0}
+_LEGACY_DEFAULTS: dict[str, Any] = {"loss_beta": 1.0, "mirror": False}
 
 
 def _config_changes(saved: dict[str, Any], config: TrainConfig) -> dict[str, tuple[Any, Any]]:
@@ -145,6 +150,9 @@ PAPER = TrainConfig(width=2048, epochs=200, lr_halve_every=20, setting="paper")
 #: The compact CPU default (see the module docstring).
 COMPACT = TrainConfig(width=512, epochs=40, lr_halve_every=8, setting="compact")
 SETTINGS: dict[str, TrainConfig] = {"paper": PAPER, "compact": COMPACT}
+
+
+_PAIR_FIELDS = ("lifted", "conf", "target", "valid")
 
 
 @dataclass
@@ -194,6 +202,28 @@ class PairData:
 
     def __len__(self) -> int:
         return int(self.lifted.shape[0])
+
+    def mirrored(self) -> PairData:
+        """The pairs seen in a mirror: camera ``x`` negated, left and right joints swapped.
+
+        A mirrored scene is as plausible as the original one (the detector and the
+        lifting treat left and right alike, up to the principal point's offset), so
+        the mirror images are extra training pairs for free.
+        """
+        from rposelib.skeleton import FLIP_PERM
+
+        sign = np.array([-1.0, 1.0, 1.0], np.float32)
+        return PairData(
+            self.lifted[:, FLIP_PERM] * sign,
+            self.conf[:, FLIP_PERM],
+            self.target[:, FLIP_PERM] * sign,
+            self.valid[:, FLIP_PERM],
+        )
+
+    @classmethod
+    def concatenate(cls, parts: list[PairData]) -> PairData:
+        """The pairs of several :class:`PairData` one after the other."""
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in _PAIR_FIELDS))
 
     def tensors(self, stats: Standardizer, channels: int) -> tuple[torch.Tensor, ...]:
         """Standardised network inputs (N, J, C), targets (N, J, 3) and valid (N, J)."""
@@ -267,7 +297,9 @@ def train_regressor(
         raise ShapeError(f"need at least 2 training pairs, got {len(train)}")
     mcfg = config.model_config()
     shared = mcfg.residual
-    stats = fit_standardizer(train.lifted, train.target, train.valid, shared=shared)
+    mirror = train.mirrored() if config.mirror else None
+    fit_on = PairData.concatenate([train, mirror]) if mirror is not None else train
+    stats = fit_standardizer(fit_on.lifted, fit_on.target, fit_on.valid, shared=shared)
     device = torch.device(device)
     torch.manual_seed(config.seed)
     model = PoseRegressor(mcfg, stats).to(device)
@@ -302,6 +334,8 @@ def train_regressor(
         start_epoch = int(extra["epoch"])
 
     z, y, v = (t.to(device) for t in train.tensors(stats, mcfg.channels))
+    if mirror is not None:
+        zm, ym, vm = (t.to(device) for t in mirror.tensors(stats, mcfg.channels))
     vz = vy = vv = None
     if val is not None and len(val):
         vz, vy, vv = (t.to(device) for t in val.tensors(stats, mcfg.channels))
@@ -325,7 +359,13 @@ def train_regressor(
             idx = perm[b * bs : (b + 1) * bs]
             if len(idx) < 2:
                 continue
-            loss = regression_loss(model(z[idx]), y[idx], v[idx], config.loss_beta)
+            zb, yb, vb = z[idx], y[idx], v[idx]
+            if mirror is not None:
+                flip = (torch.rand(len(idx), generator=gen) < 0.5).to(device)
+                zb = torch.where(flip[:, None, None], zm[idx], zb)
+                yb = torch.where(flip[:, None, None], ym[idx], yb)
+                vb = torch.where(flip[:, None], vm[idx], vb)
+            loss = regression_loss(model(zb), yb, vb, config.loss_beta)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

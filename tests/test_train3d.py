@@ -114,6 +114,53 @@ def test_resume_of_a_checkpoint_from_before_loss_beta(tmp_path) -> None:
         train_regressor(_cfg(epochs=3), train, checkpoint=ck, resume=True, progress=False)
 
 
+def test_mirrored_pairs() -> None:
+    """Mirroring negates camera x, swaps left and right, and undoes itself."""
+    from rposelib.skeleton import JOINT_NAMES
+
+    d = _data(16)
+    valid = d.valid.copy()
+    valid[:, JOINT_NAMES.index("L_Hand")] = False
+    d = PairData(d.lifted, d.conf, d.target, valid)
+    m = d.mirrored()
+    r, left = JOINT_NAMES.index("R_Hand"), JOINT_NAMES.index("L_Hand")
+    np.testing.assert_array_equal(m.lifted[:, r, 0], -d.lifted[:, left, 0])
+    np.testing.assert_array_equal(m.target[:, left, 1:], d.target[:, r, 1:])
+    np.testing.assert_array_equal(m.conf[:, r], d.conf[:, left])
+    assert not m.valid[:, r].any() and m.valid[:, left].all()
+    head = JOINT_NAMES.index("Head")
+    np.testing.assert_array_equal(m.lifted[:, head], d.lifted[:, head] * [-1, 1, 1])
+    back = m.mirrored()
+    for k in ("lifted", "conf", "target", "valid"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(d, k))
+    both = PairData.concatenate([d, m])
+    assert len(both) == 32
+    np.testing.assert_array_equal(both.lifted[16:], m.lifted)
+
+
+def test_mirror_augmentation_trains_resumes_and_is_symmetric(tmp_path) -> None:
+    train, val = _data(128), _data(32, 1)
+    model, hist = train_regressor(_cfg(epochs=2, mirror=True), train, val, progress=False)
+    _, plain = train_regressor(_cfg(epochs=2), train, val, progress=False)
+    assert hist[-1]["train_loss"] != plain[-1]["train_loss"]
+    # the standardisation is fitted on both images: mirror-symmetric statistics
+    from rposelib.skeleton import FLIP_PERM
+
+    st = model.stats()
+    np.testing.assert_allclose(st.in_mean[:, 0], -st.in_mean[FLIP_PERM, 0], atol=1e-5)
+    np.testing.assert_allclose(st.in_std, st.in_std[FLIP_PERM], rtol=1e-5)
+    ck = tmp_path / "m.pt"
+    train_regressor(_cfg(epochs=1, mirror=True), train, val, checkpoint=ck, progress=False)
+    _, hr = train_regressor(
+        _cfg(epochs=2, mirror=True), train, val, checkpoint=ck, resume=True, progress=False
+    )
+    np.testing.assert_allclose(
+        [h["train_loss"] for h in hr], [h["train_loss"] for h in hist], rtol=1e-6
+    )
+    with pytest.raises(CheckpointError, match="mirror"):
+        train_regressor(_cfg(epochs=3), train, checkpoint=ck, resume=True, progress=False)
+
+
 def test_slim_half_checkpoint(tmp_path) -> None:
     train = _data(64)
     ck = tmp_path / "r.pt"
