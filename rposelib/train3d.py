@@ -19,6 +19,11 @@ loss is squared error for all but the grossest errors and pulls uncertain joints
 towards the mean: on the synthetic test streams R-Pose lost 1.6 mAP on ITOP-style
 frames (85.0 against 86.6) and 4.8 on Panoptic-style frames (48.5 against 53.3).
 
+Mirror augmentation (``TrainConfig.mirror``; the paper has none): at every step
+each training pair is replaced, with probability 1/2, by its mirror image (camera
+``x`` negated, left and right joints swapped), and the standardisation is fitted on
+both images, so the statistics are mirror-symmetric.
+
 Validation after each epoch (loss, MPJPE and AP@10cm of the matched pairs),
 tqdm bars, checkpoint after each epoch (with optimiser, scheduler and RNG
 states, so ``resume=True`` continues exactly), a seed, deterministic on CPU
