@@ -12,7 +12,9 @@ Stages (each timed; everything goes to ``OUT/report/``):
    (``OUT/pairs``), the four regressor variants trained in the compact CPU
    setting (``OUT/regressor/<setting>/``), and the Table 2 analogue (AP@10cm and
    MPJPE per body part) with the lifted-only baseline; multi-person matching
-   counts (missed people, false detections).
+   counts (missed people, false detections). The shipped regressors
+   (``data/regressor/<setting>_*.pt``, :func:`shipped_tables`) are scored on the
+   same test people beside them.
 4. **cost per person**: the pipeline's time per stage on frames with 1 to 8 people.
 5. **report**: ``report.md`` with every table, figures (PNG), ``results.json``
    (configuration, seeds, numbers, timings).
@@ -290,9 +292,16 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
         + "\n"
         + tables_to_markdown(tables, "mpjpe")
     )
+    shipped = shipped_tables(setting, exp)
+    if shipped is not None:
+        md += (
+            f"\nThe shipped regressors on the same test people ({shipped['note']}):\n\n"
+            + tables_to_markdown(shipped["tables"], "ap")
+        )
     return {
         "markdown": md,
         "tables": tables,
+        "shipped": shipped,
         "models": models,
         "prior": exp.prior,
         "history": {v: h for v, (_, h) in res.items()},
@@ -301,6 +310,34 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
         "data": data,
         "setting_name": base.setting,
     }
+
+
+def shipped_tables(setting: str, exp: Any) -> dict | None:
+    """The Table 2 analogue of the shipped regressors ``data/regressor/<setting>_*.pt``.
+
+    Evaluated on the experiment's own lifted test people, so it sits beside the table of
+    the regressors trained in the run. ``None`` when no shipped file exists or when they
+    were trained with other lifting options than ``exp`` uses (their inputs would differ).
+
+    Returns:
+        ``{"tables": label -> PartTable, "note": provenance text, "n_train_frames": ...}``.
+    """
+    from rposelib.regressor_commands import SHIPPED_DIR, load_variants
+    from rposelib.train3d import variant_tables
+
+    models, infos = load_variants(SHIPPED_DIR, setting)
+    if not models:
+        return None
+    opts = {tuple(sorted((i.get("lift_options") or {}).items())) for i in infos.values()}
+    if opts != {tuple(sorted((exp.lift_options or {}).items()))}:
+        return None
+    frames = sorted({str(i.get("n_train_frames", "?")) for i in infos.values()})
+    note = (
+        f"`data/regressor/{setting}_*.pt`, trained on {'/'.join(frames)} synthetic frames; "
+        "see data/README.md"
+    )
+    tables = variant_tables(models, exp.test)
+    return {"tables": tables, "note": note, "n_train_frames": frames}
 
 
 # -- figures ------------------------------------------------------------------------------------
@@ -418,6 +455,10 @@ def run_study(args: argparse.Namespace) -> int:
             "people": vars(r["report"]) | {"per_frame": None},
             "data": r["data"],
         }
+        if r["shipped"] is not None:
+            results[f"table2_{setting}_shipped"] = {
+                name: t.as_dict() for name, t in r["shipped"]["tables"].items()
+            } | {"note": r["shipped"]["note"]}
         results[f"timings_{setting}"] = r["timings"]
         stage(f"3d_{setting}", t0)
 

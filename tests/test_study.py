@@ -46,6 +46,22 @@ def test_reproduce_smoke_writes_the_report(tmp_path, capsys):
     assert res["table1"]["mpm"]["params"] > 250_000
     assert (out / "report" / "table2_itop.png").is_file()
     assert "report written to" in capsys.readouterr().out
+    # the shipped regressors, evaluated on the same test people
+    shipped = res["table2_itop_shipped"]
+    assert set(shipped) >= {"Lifted only", "R-Pose", "R-Pose*", "R-Pose⁻", "C-Reg", "note"}
+    assert "data/regressor/itop_*.pt" in shipped["note"]
+    assert "The shipped regressors on the same test people" in report
+
+
+def test_shipped_tables_need_the_same_lifting():
+    """Regressors trained on guarded lifting are not scored on plainly lifted people."""
+    from types import SimpleNamespace
+
+    from rposelib.study import shipped_tables
+
+    plain = SimpleNamespace(lift_options={}, test=None)
+    assert shipped_tables("itop", plain) is None
+    assert shipped_tables("no_such_setting", SimpleNamespace(lift_options={"max_gap": 0.5})) is None
 
 
 def test_reproduce_on_real_layouts(tmp_path):
