@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -157,9 +157,6 @@ COMPACT = TrainConfig(width=512, epochs=40, lr_halve_every=8, setting="compact")
 SETTINGS: dict[str, TrainConfig] = {"paper": PAPER, "compact": COMPACT}
 
 
-_PAIR_FIELDS = ("lifted", "conf", "target", "valid")
-
-
 @dataclass
 class PairData:
     """Arrays of one split.
@@ -228,7 +225,7 @@ class PairData:
     @classmethod
     def concatenate(cls, parts: list[PairData]) -> PairData:
         """The pairs of several :class:`PairData` one after the other."""
-        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in _PAIR_FIELDS))
+        return cls(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)))
 
     def tensors(self, stats: Standardizer, channels: int) -> tuple[torch.Tensor, ...]:
         """Standardised network inputs (N, J, C), targets (N, J, 3) and valid (N, J)."""
