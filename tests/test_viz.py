@@ -330,7 +330,10 @@ def test_compare_variants_side_by_side(frame):
         compare_variants(frame, {})
 
 
-def test_frame_browser_widget_redraws(frames):
+def test_frame_browser_widget_redraws(frames, monkeypatch):
+    import plotly.io as pio
+
+    monkeypatch.setattr(pio.renderers, "default", "jupyterlab")  # as notebook 06 sets it
     preds = {"noisy": fake_predictions(frames, 5, 0)}
     b = FrameBrowser(frames, preds, max_points=200)
     assert len(b.figure.data) == 2 + 4 * 2
@@ -341,6 +344,14 @@ def test_frame_browser_widget_redraws(frames):
     assert "GT joints p0" not in names(b.figure) and "noisy joints p2" in names(b.figure)
     b.variant_dd.value = "(GT only)"
     assert not any("noisy" in n for n in names(b.figure))
+    # the panel holds exactly the figure shown last, as widget state (no capture context)
+    (shown,) = b.out.outputs
+    assert shown["output_type"] == "display_data"
+    bundle = shown["data"]["application/vnd.plotly.v1+json"]
+    assert [t["name"] for t in bundle["data"]] == names(b.figure)
+    monkeypatch.setattr(pio.renderers, "default", "browser")  # a renderer without a bundle
+    b.redraw()
+    assert "application/vnd.plotly.v1+json" in b.out.outputs[0]["data"]
 
 
 # -- export ----------------------------------------------------------------------------

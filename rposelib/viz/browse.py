@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import plotly.graph_objects as go
@@ -411,12 +412,35 @@ def compare_variants(
     return fig
 
 
+def _display_output(fig: go.Figure) -> dict[str, Any]:
+    """``fig`` as one ``display_data`` entry of an ipywidgets ``Output.outputs`` tuple.
+
+    The MIME bundle of plotly's default renderer (``"jupyterlab"`` in the
+    notebooks); plotly's own JSON MIME type where that renderer has none (e.g.
+    ``"browser"``), so the panel never ends up empty.
+    """
+    import plotly.io as pio
+
+    data = fig._repr_mimebundle_()
+    if not data:
+        data = pio.renderers["plotly_mimetype"].to_mimebundle(fig.to_dict())
+    return {"output_type": "display_data", "data": data, "metadata": {}}
+
+
 class FrameBrowser:
     """An ipywidgets panel: frame slider, person and variant dropdowns, a 3D view.
 
     Needs a running kernel (Jupyter); for a kernel-free browser use
     :func:`browse_figure`. ``browser.widget`` is the panel to display;
     ``browser.figure`` is the figure shown last.
+
+    The figure goes into the panel's ``Output`` widget by setting the widget's
+    ``outputs`` state, not by ``with output: display(...)``. The context-manager
+    form makes a headless client (nbclient, which executes the notebooks in
+    ``rpose reproduce`` and nbval) answer each captured display with a
+    ``comm_msg`` on the shell channel while the cell is still running; with
+    ipykernel 7 that intermittently left the client waiting for an
+    ``execute_reply`` that never came (notebook 06 stalled for minutes).
 
     Args:
         frames: the frames.
@@ -475,9 +499,5 @@ class FrameBrowser:
             pred_label=name if pred is not None else "pred",
             **self.view_kwargs,
         )
-        from IPython.display import display
-
-        self.out.clear_output(wait=True)
-        with self.out:
-            display(self.figure)
+        self.out.outputs = (_display_output(self.figure),)
         return self.figure
