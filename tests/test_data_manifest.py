@@ -34,9 +34,6 @@ def test_every_data_file_is_listed_once_with_its_sha256():
     assert not twice, f"{README} lists these more than once: {twice}"
     stale = [f for f in rows if f not in files]
     assert not stale, f"{README} lists files that are not in {DATA}: {stale}"
-    wrong = {
-        f: (rows[f][0][:12], hashlib.sha256((DATA / f).read_bytes()).hexdigest()[:12])
-        for f in files
-        if hashlib.sha256((DATA / f).read_bytes()).hexdigest() != rows[f][0]
-    }
+    actual = {f: hashlib.sha256((DATA / f).read_bytes()).hexdigest() for f in files}
+    wrong = {f: (rows[f][0][:12], sha[:12]) for f, sha in actual.items() if sha != rows[f][0]}
     assert not wrong, f"sha256 in {README} (listed, actual) differs for {wrong}"
