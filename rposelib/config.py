@@ -11,6 +11,10 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
+import torch
+
+from rposelib.errors import ConfigError
+
 if TYPE_CHECKING:
     import torch
 
@@ -42,9 +46,6 @@ def torch_device(name: str) -> torch.device:
     Raises :class:`rposelib.errors.ConfigError` naming the device when it is not
     a valid device string or is not available on this machine.
     """
-    import torch
-
-    from rposelib.errors import ConfigError
 
     try:
         dev = torch.device(name)

@@ -16,7 +16,7 @@ from rposelib.camera import Camera
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.skeleton import NUM_JOINTS
 
-__all__ = ["Person", "Frame", "sanitize_depth"]
+__all__ = ["Person", "Frame", "sanitize_depth", "label_mask"]
 
 
 @dataclass
@@ -161,3 +161,41 @@ def _stack(items: list[np.ndarray], shape: tuple[int, ...], dtype: Any) -> np.nd
     if not items:
         return np.zeros((0, *shape), dtype=dtype)
     return np.stack(items).astype(dtype, copy=False)
+
+
+def label_mask(frame: Frame, label: str = "self") -> np.ndarray:
+    """Which ground-truth joints are labelled for 2D training and scoring.
+
+    Args:
+        frame: a frame with people.
+        label: the rule (the 2D targets of :mod:`rposelib.pose2d.targets` use
+            ``"self"`` by default, the 2D metric scores ``"visible"`` joints):
+
+            - ``"visible"``: valid and visible (the paper's wording);
+            - ``"self"``: valid and either visible or hidden only by the
+              person's own body (the pixel the joint projects to shows the
+              same person, from the instance masks); joints hidden by other
+              people or objects are not labelled. Without masks a
+              single-person frame falls back to ``"valid"`` (no one else can
+              hide a joint) and a multi-person frame to ``"visible"``;
+            - ``"valid"``: every joint with a label, occluded ones too.
+
+    Returns:
+        (P, J) bool.
+    """
+    if label == "visible":
+        return frame.valid() & frame.visible()
+    if label == "valid":
+        return frame.valid()
+    if label == "self":
+        valid, visible = frame.valid(), frame.visible()
+        if any(p.mask is None for p in frame.people):
+            return valid if frame.num_people <= 1 else valid & visible
+        inst = frame.instance_map()
+        h, w = inst.shape
+        uv = np.floor(frame.joints2d() + 0.5).astype(np.int64)
+        inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+        owner = inst[np.clip(uv[..., 1], 0, h - 1), np.clip(uv[..., 0], 0, w - 1)]
+        own = inside & (owner == np.arange(1, frame.num_people + 1)[:, None])
+        return valid & (visible | own)
+    raise ValueRangeError(f"label must be 'visible', 'self' or 'valid', got {label!r}")

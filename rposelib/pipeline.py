@@ -33,6 +33,13 @@ import torch
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
+from rposelib.metrics import PartTable, frame_errors
+from rposelib.pose2d.detector import Detector
+from rposelib.pose2d.grouping import group
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.people import lift_people
+from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import load_regressor
 from rposelib.skeleton import NUM_JOINTS
 
 __all__ = [
@@ -131,13 +138,13 @@ class Pipeline:
 
     Args:
         detector: a :class:`rposelib.pose2d.detector.Detector`.
-        prior: a fitted :class:`rposelib.prior.LimbPrior` (not needed by ``rpose_noprior``).
-        regressor: a :class:`rposelib.regressor.PoseRegressor` (``None`` for ``"lifted"``).
+        prior: a fitted :class:`rposelib.pose3d.prior.LimbPrior` (not needed by ``rpose_noprior``).
+        regressor: a :class:`rposelib.pose3d.regressor.PoseRegressor` (``None`` for ``"lifted"``).
         variant: one of :data:`PIPELINE_VARIANTS`; it must agree with the regressor's.
-        lift_options: keyword arguments for :func:`rposelib.lifting.lift` (window sizes,
-            ``max_gap``...); None = the paper's plain lifting. Lift the way the
-            regressor's training pairs were lifted: :meth:`from_pretrained` reads that
-            from the regressor checkpoint.
+        lift_options: how to lift (:class:`rposelib.pose3d.lifting.LiftOptions`, or a
+            recorded dict); None = ``LiftOptions()``, the library's default, as
+            everywhere. Lift the way the regressor's training pairs were lifted:
+            :meth:`from_pretrained` reads that from the regressor checkpoint.
     """
 
     def __init__(
@@ -146,7 +153,7 @@ class Pipeline:
         prior=None,
         regressor=None,
         variant: str = "rpose",
-        lift_options: dict | None = None,
+        lift_options: LiftOptions | dict | None = None,
     ) -> None:
         if variant not in PIPELINE_VARIANTS:
             raise ConfigError(f"unknown variant {variant!r}; expected one of {PIPELINE_VARIANTS}")
@@ -165,7 +172,7 @@ class Pipeline:
         self.prior = prior
         self.regressor = regressor.eval() if regressor is not None else None
         self.variant = variant
-        self.lift_options = dict(lift_options or {})
+        self.lift_options = LiftOptions.coerce(lift_options)
         self.last_timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
 
     @classmethod
@@ -178,7 +185,7 @@ class Pipeline:
         prior: str | os.PathLike | None = None,
         regressor: str | os.PathLike | None = None,
         device: str = "cpu",
-        lift_options: dict | None = None,
+        lift_options: LiftOptions | dict | None = None,
     ) -> Pipeline:
         """Build a pipeline from checkpoint files (default: the ones shipped in ``data/``).
 
@@ -189,26 +196,21 @@ class Pipeline:
             device: torch device of the 2D CNN.
             lift_options: replace the lifting options; by default those the regressor's
                 training pairs were lifted with (``trained_on["lift_options"]`` of its
-                checkpoint; none recorded = plain lifting), and for ``"lifted"``
-                :data:`rposelib.pairs.DEFAULT_LIFT_OPTIONS`.
+                checkpoint, see :meth:`LiftOptions.from_record`), and for ``"lifted"``
+                ``LiftOptions()``.
         """
-        from rposelib.pairs import DEFAULT_LIFT_OPTIONS
-        from rposelib.pose2d.detector import Detector
-        from rposelib.prior import LimbPrior
-        from rposelib.regressor import load_regressor
-
         paths = default_paths(setting, variant)
         det = Detector.from_checkpoint(detector or paths["detector"], device=device)
         pri = LimbPrior.load(prior or paths["prior"]) if variant != "rpose_noprior" else None
         reg = None
-        opts = dict(DEFAULT_LIFT_OPTIONS)
+        opts = LiftOptions()
         if variant != "lifted":
             reg, ck = load_regressor(
                 regressor or paths["regressor"], variant=variant, return_checkpoint=True
             )
-            opts = dict((ck.get("trained_on") or {}).get("lift_options") or {})
+            opts = LiftOptions.from_record((ck.get("trained_on") or {}).get("lift_options"))
         if lift_options is not None:
-            opts = dict(lift_options)
+            opts = LiftOptions.coerce(lift_options)
         return cls(det, pri, reg, variant, lift_options=opts)
 
     # -- running -----------------------------------------------------------------------
@@ -267,9 +269,6 @@ class Pipeline:
             One :class:`FrameResult` per frame. Per-stage times of the whole
             batch are in :attr:`last_timings`.
         """
-        from rposelib.lifting import lift_people
-        from rposelib.pose2d.grouping import group
-
         d = self._check(depth, camera)
         timings = dict.fromkeys(STAGES, 0.0)
         results = [FrameResult() for _ in range(len(d))]
@@ -305,7 +304,7 @@ class Pipeline:
             self.prior,
             self.mode,
             frame_index=frame_index,
-            **self.lift_options,
+            **self.lift_options.as_kwargs(),
         )
         t1 = time.perf_counter()
         timings["lifting"] = t1 - t0
@@ -389,7 +388,6 @@ def evaluate_pipeline(
         threshold: AP distance, metres.
         gate: person-matching gate, metres.
     """
-    from rposelib.metrics import PartTable, frame_errors
 
     results: list[FrameResult] = []
     timings = dict.fromkeys(STAGES, 0.0)

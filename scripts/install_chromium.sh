@@ -2,7 +2,7 @@
 # Install Debian's chromium for the browser test (tests/test_browser.py) when
 # it is missing. Needs root (apt-get); otherwise it only reports what it found.
 # Prints the path of the chromium binary on success ($RPOSE_CHROMIUM, if set,
-# names a binary to use instead; rposelib.viz.browser.find_chromium honours it too).
+# names a binary to use instead; support.browser.find_chromium honours it too).
 set -euo pipefail
 
 find_chromium() {

@@ -2,7 +2,7 @@ import pytest
 
 from rposelib.cli import build_parser, main
 from rposelib.errors import ConfigError
-from rposelib.reproduce import execute_notebooks
+from rposelib.experiments.notebooks import execute_notebooks
 
 
 def test_help_lists_the_lead_commands(capsys):

@@ -9,13 +9,13 @@ from hypothesis import strategies as st
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.datasets.files import read_depth_file
-from rposelib.datasets.fixtures import (
+from rposelib.errors import DataFormatError
+from rposelib.testing.layouts import (
     simple_frames,
     write_depth_mat,
     write_depth_npy,
     write_depth_png,
 )
-from rposelib.errors import DataFormatError
 
 torch.set_num_threads(1)
 

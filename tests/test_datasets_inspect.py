@@ -7,8 +7,8 @@ import torch
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
 from rposelib.cli import main
-from rposelib.datasets.commands import inspect_path
-from rposelib.datasets.fixtures import (
+from rposelib.datasets.inspect import inspect_path
+from rposelib.testing.layouts import (
     simple_frames,
     write_depth_mat,
     write_depth_npy,

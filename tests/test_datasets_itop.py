@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from rposelib.camera import ITOP_XTION
-from rposelib.datasets.fixtures import simple_frames, write_itop
 from rposelib.datasets.itop import (
     LABEL_KEYS,
     ITOPDataset,
@@ -16,6 +15,7 @@ from rposelib.datasets.itop import (
 )
 from rposelib.errors import DataFormatError
 from rposelib.skeleton import HEAD, L_FOOT
+from rposelib.testing.layouts import simple_frames, write_itop
 
 torch.set_num_threads(1)
 

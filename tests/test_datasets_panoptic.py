@@ -8,12 +8,6 @@ import pytest
 import torch
 
 from rposelib.camera import PANOPTIC_KINECT2
-from rposelib.datasets.fixtures import (
-    make_kinect_calibration,
-    simple_frames,
-    write_depth_mat,
-    write_panoptic_sequence,
-)
 from rposelib.datasets.panoptic import (
     COCO19_NAMES,
     FRAME_BYTES,
@@ -27,6 +21,12 @@ from rposelib.datasets.panoptic import (
 )
 from rposelib.errors import DataFormatError
 from rposelib.skeleton import HEAD, JOINT_INDEX, L_HAND, R_FOOT, TORSO
+from rposelib.testing.layouts import (
+    make_kinect_calibration,
+    simple_frames,
+    write_depth_mat,
+    write_panoptic_sequence,
+)
 
 torch.set_num_threads(1)
 C = {n: i for i, n in enumerate(COCO19_NAMES)}

@@ -9,18 +9,18 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rposelib import skeleton as sk
+from rposelib.benchmarks.baselines import lift_reference
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.errors import ConfigError, RposeError, ShapeError, ValueRangeError
-from rposelib.lifting import (
+from rposelib.pose3d.lifting import lift
+from rposelib.pose3d.people import (
     DUMMY_VALUE,
     RECOVERED_CONFIDENCE,
     accept_people,
     dummy_fill,
-    lift,
     lift_people,
-    lift_reference,
 )
-from rposelib.prior import LimbPrior
+from rposelib.pose3d.prior import LimbPrior
 
 torch.set_num_threads(1)
 J = sk.NUM_JOINTS
@@ -380,7 +380,7 @@ def _frames(n: int, seed: int = 0):
 
 
 def test_lift_ground_truth_aligns_people_with_their_truth() -> None:
-    from rposelib.lifting import ground_truth_keypoints, lift_ground_truth
+    from rposelib.pose3d.lifting import ground_truth_keypoints, lift_ground_truth
 
     frames = _frames(4)
     kps = ground_truth_keypoints(frames)
@@ -405,7 +405,7 @@ def test_lift_ground_truth_aligns_people_with_their_truth() -> None:
     ids=["pixels", "window1", "metres", "gap"],
 )
 def test_one_shot_and_stepwise_window_search_agree(monkeypatch, opts) -> None:
-    import rposelib.lifting as lifting_mod
+    import rposelib.pose3d.lifting as lifting_mod
 
     rng = np.random.default_rng(3)
     pts = toy_poses(30, seed=3)
@@ -424,7 +424,7 @@ def test_one_shot_and_stepwise_window_search_agree(monkeypatch, opts) -> None:
 
 
 def test_stepwise_path_matches_reference(monkeypatch) -> None:
-    import rposelib.lifting as lifting_mod
+    import rposelib.pose3d.lifting as lifting_mod
 
     monkeypatch.setattr(lifting_mod, "_ONE_SHOT_MAX", 0)
     rng = np.random.default_rng(8)

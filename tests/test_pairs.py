@@ -7,18 +7,18 @@ import pytest
 
 from rposelib.camera import ITOP_XTION
 from rposelib.errors import ConfigError, DataFormatError
+from rposelib.experiments.synthetic import synth_lifted_sets
 from rposelib.frames import Frame, Person
-from rposelib.pairs import (
-    DEFAULT_LIFT_OPTIONS,
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.pairs import (
     DetectorSource,
     LiftedSet,
     NoisyGroundTruth2D,
     build_lifted_set,
     cached_lifted_set,
     frames_fingerprint,
-    synth_lifted_sets,
 )
-from rposelib.prior import LimbPrior
+from rposelib.pose3d.prior import LimbPrior
 from rposelib.skeleton import NUM_JOINTS
 
 J = NUM_JOINTS
@@ -153,7 +153,7 @@ def test_fingerprint_changes_with_content() -> None:
 
 
 def test_noisy_gt_source_accepts_integer_drop_rates():
-    from rposelib.pairs import NoisyGroundTruth2D
+    from rposelib.pose3d.pairs import NoisyGroundTruth2D
     from rposelib.synth import generate
 
     frames = generate("itop", 2, seed=9)
@@ -170,7 +170,8 @@ def test_lift_options_guard_a_reading_off_the_person(prior) -> None:
     plain = build_lifted_set(frames, src, prior, progress=False, keypoints=kps, lift_options={})
     guarded = build_lifted_set(frames, src, prior, progress=False, keypoints=kps)
     assert plain.info["lift_options"] == {}
-    assert guarded.info["lift_options"] == DEFAULT_LIFT_OPTIONS == {"max_gap": 0.5}
+    assert guarded.info["lift_options"] == LiftOptions().as_kwargs()
+    assert LiftOptions().max_gap == 0.5
     body = np.median(plain.lifted[:, [0, 1, 8], 2], axis=1)  # head, neck, torso
     # plain lifting reads the wall 6 m away; the guard keeps the hand near the person
     assert np.all(plain.lifted[:, 6, 2] > 5.5)

@@ -11,14 +11,14 @@ import torch
 
 from rposelib.camera import ITOP_XTION
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, ValueRangeError
-from rposelib.lifting import accept_people
 from rposelib.metrics import evaluate_frames
-from rposelib.pairs import DEFAULT_LIFT_OPTIONS
 from rposelib.pipeline import STAGES, Pipeline, default_paths
 from rposelib.pose2d.grouping import GroupingParams
 from rposelib.pose2d.targets import make_targets, pad_people
-from rposelib.prior import LimbPrior
-from rposelib.regressor import build_regressor, fit_standardizer, save_regressor
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.people import accept_people
+from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import build_regressor, fit_standardizer, save_regressor
 from rposelib.synth import generate
 
 torch.set_num_threads(1)
@@ -177,4 +177,4 @@ def test_from_pretrained_lifts_as_the_regressor_was_trained(itop_frames, tmp_pat
     old = tmp_path / "old.pt"  # written before the options were recorded: plain lifting
     save_regressor(old, _regressor("rpose", itop_frames), {"source": "x"})
     assert Pipeline.from_pretrained("rpose", regressor=old).lift_options == {}
-    assert Pipeline.from_pretrained("lifted").lift_options == DEFAULT_LIFT_OPTIONS
+    assert Pipeline.from_pretrained("lifted").lift_options == LiftOptions()

@@ -8,14 +8,14 @@ import torch
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
 from rposelib.checkpoints import save_checkpoint
-from rposelib.datasets.fixtures import simple_frames
 from rposelib.errors import CheckpointError, ShapeError
-from rposelib.frames import Frame
+from rposelib.frames import Frame, label_mask
 from rposelib.metrics.pose2d import evaluate_2d_frames
 from rposelib.pose2d.detector import Detector, resize_depth, tune_grouping
 from rposelib.pose2d.models import PoseCNN, build_model, model_config
-from rposelib.pose2d.targets import label_mask, make_targets, pad_people
+from rposelib.pose2d.targets import make_targets, pad_people
 from rposelib.skeleton import NUM_JOINTS
+from rposelib.testing.layouts import simple_frames
 
 torch.set_num_threads(1)
 

@@ -10,14 +10,8 @@ from scipy.ndimage import maximum_filter
 
 from rposelib.camera import ITOP_XTION
 from rposelib.errors import ShapeError, ValueRangeError
-from rposelib.frames import Frame, Person
-from rposelib.pose2d.targets import (
-    canvas_to_grid,
-    grid_to_canvas,
-    label_mask,
-    make_targets,
-    pad_people,
-)
+from rposelib.frames import Frame, Person, label_mask
+from rposelib.pose2d.targets import canvas_to_grid, grid_to_canvas, make_targets, pad_people
 from rposelib.skeleton import LIMBS, NECK, NUM_JOINTS, NUM_LIMBS, TORSO
 
 #: a standing person in pixels, centred on the origin, about 190 px tall

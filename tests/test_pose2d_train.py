@@ -9,16 +9,14 @@ import torch
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
 from rposelib.checkpoints import load_checkpoint
 from rposelib.cli import main
-from rposelib.datasets.fixtures import simple_frames
 from rposelib.errors import ConfigError
+from rposelib.experiments.synthetic import parse_synth_spec
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.train import (
     TrainConfig,
-    finalize_checkpoint,
     load_history,
     load_samples,
     make_batch,
-    parse_synth_spec,
     prepare_samples,
     save_samples,
     stage_loss,
@@ -26,6 +24,7 @@ from rposelib.pose2d.train import (
     train,
 )
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
+from rposelib.testing.layouts import simple_frames
 
 torch.set_num_threads(1)
 

@@ -9,15 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rposelib import skeleton as sk
+from rposelib.benchmarks.baselines import recover_reference
 from rposelib.errors import DataFormatError, ShapeError, ValueRangeError
-from rposelib.lifting import dummy_fill
-from rposelib.prior import (
-    PRIOR_FORMAT,
-    LimbPrior,
-    gaussian_condition,
-    limb_features,
-    recover_reference,
-)
+from rposelib.pose3d.people import dummy_fill
+from rposelib.pose3d.prior import PRIOR_FORMAT, LimbPrior, gaussian_condition, limb_features
 
 torch.set_num_threads(1)
 J = sk.NUM_JOINTS
@@ -301,7 +296,7 @@ def test_load_errors(tmp_path) -> None:
 
 
 def test_simulate_missed() -> None:
-    from rposelib.prior import LIMB_END_JOINTS, simulate_missed
+    from rposelib.pose3d.people import LIMB_END_JOINTS, simulate_missed
 
     av = np.ones((50, J), bool)
     av[0, list(LIMB_END_JOINTS)[:8]] = False  # only one candidate left for person 0
@@ -334,7 +329,7 @@ def test_plot_pose_3d_draws() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rposelib.prior import plot_pose_3d
+    from rposelib.viz.skeleton3d import plot_pose_3d
 
     fig = plt.figure()
     ax = fig.add_subplot(projection="3d")

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rposelib.errors import CheckpointError, ConfigError, ShapeError
-from rposelib.regressor import (
+from rposelib.pose3d.regressor import (
     VARIANTS,
     PoseRegressor,
     RegressorConfig,
@@ -202,7 +202,7 @@ def test_checkpoint_rejects_mismatched_weights(tmp_path) -> None:
 
 @pytest.mark.parametrize("variant", ["rpose", "rpose_conf", "creg"])
 def test_fast_regressor_matches_eval_model(variant: str) -> None:
-    from rposelib.regressor import fast_regressor
+    from rposelib.pose3d.regressor import fast_regressor
 
     lifted, target = _poses(64)
     stats = fit_standardizer(lifted, target, shared=variant != "creg")

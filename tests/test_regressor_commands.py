@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 import torch
 
+from rposelib.cli.train3d import _lift_options_of, _variants, register
 from rposelib.errors import ConfigError
-from rposelib.prior import LimbPrior
-from rposelib.regressor import build_regressor, fit_standardizer, load_regressor, save_regressor
-from rposelib.regressor_commands import (
-    _lift_options_of,
-    _variants,
-    lift_options_from_args,
+from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import (
+    build_regressor,
+    fit_standardizer,
+    load_regressor,
     load_variants,
-    register,
+    save_regressor,
 )
 from rposelib.skeleton import NUM_JOINTS
 

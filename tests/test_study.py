@@ -6,13 +6,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from rposelib.cli import main  # noqa: E402
-from rposelib.metrics import evaluate_poses  # noqa: E402
-from rposelib.study import format_summary, plot_parts, summarize_frames  # noqa: E402
-from rposelib.synth import generate  # noqa: E402
+from rposelib.cli import main
+from rposelib.experiments.study import format_summary, plot_parts, summarize_frames
+from rposelib.metrics import evaluate_poses
+from rposelib.synth import generate
 
 torch.set_num_threads(1)
 
@@ -57,7 +57,7 @@ def test_shipped_tables_need_the_same_lifting():
     """Regressors trained on guarded lifting are not scored on plainly lifted people."""
     from types import SimpleNamespace
 
-    from rposelib.study import shipped_tables
+    from rposelib.experiments.study import shipped_tables
 
     plain = SimpleNamespace(lift_options={}, test=None)
     assert shipped_tables("itop", plain) is None

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
-from rposelib import skeleton as sk  # noqa: E402
-from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2  # noqa: E402
-from rposelib.errors import ConfigError, ValueRangeError  # noqa: E402
-from rposelib.synth import compute_visibility, generate, iter_frames, make_frame  # noqa: E402
+from rposelib import skeleton as sk
+from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
+from rposelib.errors import ConfigError, ValueRangeError
+from rposelib.synth import compute_visibility, generate, iter_frames, make_frame
 from rposelib.synth.body import (  # noqa: E402
     MEAN_STATURE,
     STATURE_RANGE,
@@ -29,7 +29,7 @@ from rposelib.synth.poses import (  # noqa: E402
     forward_kinematics,
     sample_pose_params,
 )
-from rposelib.synth.sensor import KINECT_V2, XTION, quantize_mm  # noqa: E402
+from rposelib.synth.sensor import KINECT_V2, XTION, quantize_mm
 
 torch.set_num_threads(1)
 

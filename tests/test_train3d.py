@@ -7,9 +7,8 @@ import pytest
 import torch
 
 from rposelib.errors import CheckpointError, ConfigError, ShapeError
-from rposelib.regressor import load_regressor
-from rposelib.skeleton import NUM_JOINTS
-from rposelib.train3d import (
+from rposelib.pose3d.regressor import load_regressor
+from rposelib.pose3d.train import (
     COMPACT,
     PAPER,
     PairData,
@@ -19,6 +18,7 @@ from rposelib.train3d import (
     train_regressor,
     with_overrides,
 )
+from rposelib.skeleton import NUM_JOINTS
 
 torch.set_num_threads(1)
 J = NUM_JOINTS

@@ -36,7 +36,9 @@ import logging
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+import scipy.io
 
 from rposelib.camera import PRESETS, Camera, get_camera
 from rposelib.errors import DataFormatError, ValueRangeError, describe_array
@@ -177,7 +179,6 @@ def _load_npy(path: Path) -> np.ndarray:
 
 
 def _load_mat(path: Path, key: str) -> np.ndarray:
-    import scipy.io
 
     try:
         mat = scipy.io.loadmat(path)
@@ -190,7 +191,6 @@ def _load_mat(path: Path, key: str) -> np.ndarray:
 
 
 def _load_png(path: Path) -> np.ndarray:
-    import cv2
 
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:

@@ -51,6 +51,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 import torch.utils.data
 
@@ -129,7 +130,6 @@ def decode_ids(raw: np.ndarray, path: str | Path, key: str = "id") -> np.ndarray
 
 
 def _open_h5(path: Path, keys: tuple[str, ...]):
-    import h5py
 
     if not path.is_file():
         raise DataFormatError(f"{path}: no such file (expected an ITOP .h5 file)")

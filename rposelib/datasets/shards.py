@@ -52,7 +52,7 @@ import numpy as np
 
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR
-from rposelib.errors import DataFormatError, ShapeError, ValueRangeError
+from rposelib.errors import ConfigError, DataFormatError, ShapeError, ValueRangeError
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import NUM_JOINTS
 
@@ -64,6 +64,7 @@ except ImportError:  # pragma: no cover
 __all__ = [
     "FORMAT",
     "TINY_DATASETS",
+    "frames_from_spec",
     "write_shards",
     "write_shard",
     "read_shard",
@@ -525,3 +526,19 @@ def load_tiny(name: str) -> list[Frame]:
             f"tiny dataset folder {p} is missing; regenerate it with the command in data/README.md"
         )
     return load_frames(p)
+
+
+def frames_from_spec(spec: str | Path) -> list[Frame]:
+    """Frames of a shard folder, or of an embedded tiny set named in :data:`TINY_DATASETS`.
+
+    Raises:
+        ConfigError: ``spec`` is neither an existing folder nor a tiny set's name.
+    """
+    path = Path(spec)
+    if path.exists():
+        return list(load_frames(path))
+    if str(spec) in TINY_DATASETS:
+        return list(load_tiny(str(spec)))
+    raise ConfigError(
+        f"{str(spec)!r}: no such shard folder, and not one of the tiny sets {list(TINY_DATASETS)}"
+    )

@@ -36,10 +36,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from rposelib.errors import ShapeError, describe_array
+from rposelib.frames import label_mask
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
 
 __all__ = [
@@ -325,7 +327,6 @@ def evaluate_2d_frames(
 
     The bounding-box height uses every valid joint, visible or not.
     """
-    from rposelib.pose2d.targets import label_mask
 
     gts = [f.joints2d() for f in frames]
     masks = [label_mask(f, label) for f in frames]
@@ -343,7 +344,6 @@ def plot_precision_recall(reports: dict[str, Pose2DReport], ax: Any = None) -> A
     Returns:
         The axes; the best point (maximum F) of each curve is marked.
     """
-    import matplotlib.pyplot as plt
 
     if ax is None:
         _, ax = plt.subplots(figsize=(4.5, 4))

@@ -15,16 +15,22 @@ Example::
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
 from rposelib.checkpoints import load_checkpoint
+from rposelib.config import DATA_DIR
 from rposelib.errors import CheckpointError, ShapeError, ValueRangeError, describe_array
+from rposelib.metrics.pose2d import evaluate_2d_frames
 from rposelib.pose2d.augment import scale_matrix
+from rposelib.pose2d.base import DEFAULT_INPUT_SCALE
 from rposelib.pose2d.grouping import GroupingParams, group
 from rposelib.pose2d.models import PoseCNN, build_model, model_config, normalize_depth
 from rposelib.skeleton import FLIP_PERM, LIMB_FLIP_PERM
@@ -41,7 +47,6 @@ def resize_depth(depth: np.ndarray, scale: float) -> np.ndarray:
     Returns:
         (round(H * scale), round(W * scale)) float32.
     """
-    import cv2
 
     h, w = depth.shape
     if scale == 1.0:
@@ -74,7 +79,7 @@ class Detector:
     def __init__(
         self,
         model: PoseCNN,
-        input_scale: float = 0.5,
+        input_scale: float = DEFAULT_INPUT_SCALE,
         params: GroupingParams | None = None,
         batch_size: int = 8,
         device: str | torch.device = "cpu",
@@ -105,7 +110,6 @@ class Detector:
             **overrides: constructor arguments that replace the stored ones
                 (``input_scale``, ``params``, ``batch_size``, ``device``).
         """
-        from rposelib.config import DATA_DIR
 
         path = DATA_DIR / DEFAULT_CHECKPOINT if path is None else path
         ckpt = load_checkpoint(path, kind="pose2d")
@@ -119,7 +123,8 @@ class Detector:
             raise CheckpointError(f"{path}: cannot rebuild the pose CNN ({exc})") from exc
         gp = GroupingParams(**cfg.get("grouping", {}))
         kwargs: dict[str, Any] = {
-            "input_scale": float(cfg.get("input_scale", 0.5)),
+            # checkpoints written before the factor was recorded were trained at the default
+            "input_scale": float(cfg.get("input_scale", DEFAULT_INPUT_SCALE)),
             "params": gp,
             "flip_test": bool(cfg.get("flip_test", False)),
         }
@@ -249,10 +254,6 @@ def tune_grouping(
     Returns:
         ``(best params, [(params dict, mean F), ...])`` for every combination.
     """
-    import itertools
-    from dataclasses import replace
-
-    from rposelib.metrics.pose2d import evaluate_2d_frames
 
     grid = grid or {
         "peak_threshold": (0.05, 0.1, 0.2),

@@ -57,7 +57,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rposelib.pose2d.models import PoseCNN, StageOutputs, _check_positive_int
+from rposelib.pose2d.base import PoseCNN, StageOutputs, check_positive_int
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 
 __all__ = ["Bottleneck", "Hourglass", "StackedHourglass"]
@@ -164,7 +164,7 @@ class StackedHourglass(PoseCNN):
         blocks: int = 3,
     ) -> None:
         super().__init__(num_joints, num_limbs)
-        _check_positive_int(
+        check_positive_int(
             "StackedHourglass",
             num_stacks=num_stacks,
             stem_channels=stem_channels,

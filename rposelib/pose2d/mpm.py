@@ -41,7 +41,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from rposelib.pose2d.models import PoseCNN, StageOutputs, _check_positive_int
+from rposelib.pose2d.base import PoseCNN, StageOutputs, check_positive_int
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 
 __all__ = ["MPM", "DSConv", "ResDSConv"]
@@ -109,7 +109,7 @@ class MPM(PoseCNN):
         stage_depth: int = 5,
     ) -> None:
         super().__init__(num_joints, num_limbs)
-        _check_positive_int(
+        check_positive_int(
             "MPM",
             num_stages=num_stages,
             width=width,

@@ -45,7 +45,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from rposelib.pose2d.models import PoseCNN, StageOutputs, _check_positive_int
+from rposelib.pose2d.base import PoseCNN, StageOutputs, check_positive_int
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 
 __all__ = ["RPM", "ResBlock"]
@@ -112,7 +112,7 @@ class RPM(PoseCNN):
         stem_channels: int = 128,
     ) -> None:
         super().__init__(num_joints, num_limbs)
-        _check_positive_int("RPM", num_stages=num_stages, width=width, stem_channels=stem_channels)
+        check_positive_int("RPM", num_stages=num_stages, width=width, stem_channels=stem_channels)
         num_stages, width, stem_channels = int(num_stages), int(width), int(stem_channels)
         self._config = {"num_stages": num_stages, "width": width, "stem_channels": stem_channels}
         self.num_stages = num_stages

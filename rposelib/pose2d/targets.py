@@ -21,7 +21,7 @@ Targets (OpenPose's, Cao et al. 2017, as used by the paper's RPM / MPM / HG):
 **Which joints get a peak.** The paper's 2D detector is trained on *visible*
 landmarks; occluded ones are left to the limb prior. A bottom-up grouping,
 though, needs connected chains: a hand can only join its person through its
-elbow. We therefore use the rule ``label="self"`` by default: a joint gets a
+elbow. We therefore use the rule ``label="self"`` by default (:func:`rposelib.frames.label_mask`): a joint gets a
 peak when it is ``valid`` (has a label), inside the grid, and either
 ``visible`` or hidden *only by its own body* (the pixel it projects to shows
 the same person, e.g. an elbow behind its own forearm). Joints hidden by
@@ -43,13 +43,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
-from rposelib.frames import Frame
 from rposelib.skeleton import LIMB_ARRAY, NUM_JOINTS, NUM_LIMBS
 
 __all__ = [
     "canvas_to_grid",
     "grid_to_canvas",
-    "label_mask",
     "pad_people",
     "confidence_maps",
     "part_affinity_fields",
@@ -73,43 +71,6 @@ def canvas_to_grid(uv: np.ndarray, stride: float) -> np.ndarray:
 def grid_to_canvas(xy: np.ndarray, stride: float) -> np.ndarray:
     """Output-grid coordinates -> canvas pixel coordinates (inverse of :func:`canvas_to_grid`)."""
     return np.asarray(xy, dtype=np.float64) * stride + (stride - 1.0) / 2.0
-
-
-def label_mask(frame: Frame, label: str = "self") -> np.ndarray:
-    """Which ground-truth joints are labelled for 2D training and scoring.
-
-    Args:
-        frame: a frame with people.
-        label: the rule (see the module docstring):
-
-            - ``"visible"``: valid and visible (the paper's wording);
-            - ``"self"``: valid and either visible or hidden only by the
-              person's own body (the pixel the joint projects to shows the
-              same person, from the instance masks); joints hidden by other
-              people or objects are not labelled. Without masks a
-              single-person frame falls back to ``"valid"`` (no one else can
-              hide a joint) and a multi-person frame to ``"visible"``;
-            - ``"valid"``: every joint with a label, occluded ones too.
-
-    Returns:
-        (P, J) bool.
-    """
-    if label == "visible":
-        return frame.valid() & frame.visible()
-    if label == "valid":
-        return frame.valid()
-    if label == "self":
-        valid, visible = frame.valid(), frame.visible()
-        if any(p.mask is None for p in frame.people):
-            return valid if frame.num_people <= 1 else valid & visible
-        inst = frame.instance_map()
-        h, w = inst.shape
-        uv = np.floor(frame.joints2d() + 0.5).astype(np.int64)
-        inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
-        owner = inst[np.clip(uv[..., 1], 0, h - 1), np.clip(uv[..., 0], 0, w - 1)]
-        own = inside & (owner == np.arange(1, frame.num_people + 1)[:, None])
-        return valid & (visible | own)
-    raise ValueRangeError(f"label must be 'visible', 'self' or 'valid', got {label!r}")
 
 
 def pad_people(

@@ -9,7 +9,7 @@ followed by a validation pass (loss on un-augmented canvases and the 2D
 F-score of the full detector on the validation frames).
 
 To keep CPU training feasible the network sees the frame resized by
-``input_scale`` (0.5 by default: 160x120 for ITOP, 256x212 for the Kinect)
+``input_scale`` (:data:`~rposelib.pose2d.base.DEFAULT_INPUT_SCALE` by default)
 and trains on fixed-size canvases (``canvas``) cut around a random person;
 the detector applies the same resize at inference, so it stays fully
 convolutional and camera independent.
@@ -44,20 +44,19 @@ from tqdm.auto import tqdm
 
 from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ValueRangeError
-from rposelib.frames import Frame
+from rposelib.frames import Frame, label_mask
 from rposelib.metrics.pose2d import Pose2DReport, evaluate_2d_frames
 from rposelib.pose2d.augment import AugmentParams, augment_sample
+from rposelib.pose2d.base import DEFAULT_INPUT_SCALE
 from rposelib.pose2d.detector import Detector, resize_depth
 from rposelib.pose2d.grouping import GroupingParams
 from rposelib.pose2d.models import PoseCNN, build_model, model_config, normalize_depth
-from rposelib.pose2d.targets import label_mask, make_targets, pad_people
+from rposelib.pose2d.targets import make_targets, pad_people
 
 __all__ = [
     "TrainConfig",
     "Sample",
     "prepare_samples",
-    "synth_frames",
-    "parse_synth_spec",
     "make_batch",
     "stage_loss",
     "evaluate_detector",
@@ -65,7 +64,6 @@ __all__ = [
     "state_path",
     "save_samples",
     "load_samples",
-    "finalize_checkpoint",
 ]
 
 
@@ -118,7 +116,7 @@ class TrainConfig:
     final_lr_frac: float = 0.05
     weight_decay: float = 0.0
     canvas: tuple[int, int] = (128, 160)
-    input_scale: float = 0.5
+    input_scale: float = DEFAULT_INPUT_SCALE
     sigma: float = 1.0
     paf_width: float = 1.0
     label: str = "self"
@@ -215,40 +213,6 @@ def load_samples(path: str | Path) -> list[Sample]:
         d0 += int(h * w)
         p0 += int(n)
     return out
-
-
-def parse_synth_spec(spec: str) -> list[tuple[str, int]]:
-    """Parse ``"itop:2000,panoptic:1000"`` into ``[("itop", 2000), ("panoptic", 1000)]``."""
-    items: list[tuple[str, int]] = []
-    for part in spec.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        name, _, n = part.partition(":")
-        try:
-            count = int(n)
-        except ValueError:
-            raise ConfigError(
-                f"bad --synth item {part!r}; expected PRESET:N, e.g. itop:2000"
-            ) from None
-        if count < 1:
-            raise ConfigError(f"bad --synth item {part!r}: N must be >= 1")
-        items.append((name.strip(), count))
-    if not items:
-        raise ConfigError(f"empty --synth spec {spec!r}; expected e.g. itop:2000,panoptic:1000")
-    return items
-
-
-def synth_frames(preset: str, n_frames: int, seed: int, progress: bool = True) -> Iterable[Frame]:
-    """Stream ``n_frames`` synthetic frames of ``preset`` (frame ``i`` depends on ``(seed, i)``).
-
-    A generator over :func:`rposelib.synth.iter_frames`, so a large training
-    set never sits in memory as full frames.
-    """
-    from rposelib.synth import iter_frames
-
-    it = iter_frames(preset, n_frames, seed)
-    yield from tqdm(it, total=n_frames, desc=f"synth {preset}", disable=not progress, leave=False)
 
 
 def make_batch(
@@ -590,70 +554,3 @@ def load_history(path: str | Path) -> dict[str, Any]:
     if "history" not in extra:
         raise CheckpointError(f"{path} has no training history")
     return extra["history"]
-
-
-def finalize_checkpoint(
-    src: str | Path,
-    dst: str | Path,
-    tune_frames: int = 0,
-    tune_seed: int = 99,
-    notes: dict[str, Any] | None = None,
-    flip_options: Sequence[bool] = (False, True),
-) -> dict[str, Any]:
-    """Publish a trained pose2d checkpoint: model only, optionally tuned grouping thresholds.
-
-    Args:
-        src: a checkpoint written by :func:`train`.
-        dst: where to write the published copy (no optimiser state).
-        tune_frames: if > 0, that many fresh synthetic validation frames per preset
-            (seed ``tune_seed``) pick the grouping thresholds
-            (:func:`rposelib.pose2d.detector.tune_grouping`) and whether to use the
-            flip test (among ``flip_options``), by the mean of the per-preset F-scores.
-        tune_seed: generator seed of the tuning frames (keep it off the test seeds).
-        notes: merged into the checkpoint's ``trained_on``.
-        flip_options: flip-test settings tried when tuning.
-
-    Returns:
-        ``{"grouping", "flip_test", "val_f" (per preset), "tuning"}``.
-    """
-    from rposelib.pose2d.detector import tune_grouping
-
-    ck = load_checkpoint(src, kind="pose2d")
-    det = Detector.from_checkpoint(src)
-    config = dict(ck["config"])
-    table: list[tuple[dict[str, Any], float]] = []
-    val_f: dict[str, float] = {}
-    prov = dict(ck.get("trained_on") or {})
-    if tune_frames > 0:
-        frames = {
-            p: list(synth_frames(p, tune_frames, tune_seed, False)) for p in ("itop", "panoptic")
-        }
-        best_mean = -1.0
-        for flip in flip_options:
-            det.flip_test = bool(flip)
-            params, tab = tune_grouping(det, [f for fs in frames.values() for f in fs])
-            det.params = params
-            fs = {p: evaluate_detector(det, fr).max_fscore for p, fr in frames.items()}
-            table += [(dict(p, flip_test=bool(flip)), f) for p, f in tab]
-            if float(np.mean(list(fs.values()))) > best_mean:
-                best_mean = float(np.mean(list(fs.values())))
-                config["grouping"] = params.to_dict()
-                config["flip_test"] = bool(flip)
-                val_f = fs
-        prov["grouping_tuned_on"] = {
-            "frames_per_preset": tune_frames,
-            "seed": tune_seed,
-            "val_f": val_f,
-        }
-    prov.update(notes or {})
-    extra = {k: v for k, v in (ck.get("extra") or {}).items() if k != "optimizer"}
-    extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
-    save_checkpoint(
-        dst, ck["model"], config, ck["state_dict"], trained_on=prov, extra=extra, kind="pose2d"
-    )
-    return {
-        "grouping": config["grouping"],
-        "flip_test": bool(config.get("flip_test", False)),
-        "val_f": val_f,
-        "tuning": table,
-    }

@@ -13,7 +13,7 @@ noise models), :mod:`~rposelib.synth.render` (Open3D ray casting),
 :mod:`~rposelib.synth.generate` (frames, visibility rule),
 :mod:`~rposelib.synth.stats` (limb lengths, visibility, occlusion, surface
 offsets of any frames), :mod:`~rposelib.synth.plots` (small matplotlib helpers)
-and :mod:`~rposelib.synth.commands` (``rpose generate``).
+and :mod:`~rposelib.cli.generate` (``rpose generate``).
 """
 
 from rposelib.synth.generate import (

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import truncnorm
 
 from rposelib import skeleton as sk
 
@@ -78,7 +79,6 @@ STATURE_STD = 0.085
 
 def _location_for_mean(mean: float, std: float, lo: float, hi: float) -> float:
     """Location of a normal law truncated to [lo, hi] whose mean is ``mean`` (bisection)."""
-    from scipy.stats import truncnorm
 
     def tmean(mu: float) -> float:
         return float(truncnorm.mean((lo - mu) / std, (hi - mu) / std, loc=mu, scale=std))

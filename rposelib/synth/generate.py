@@ -64,7 +64,7 @@ VISIBILITY_MARGIN = 0.05
 MAX_PEOPLE = 12
 
 
-def _check_args(preset: str, n_frames: int, seed: int) -> None:
+def check_generate_args(preset: str, n_frames: int, seed: int) -> None:
     get_preset(preset)
     if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)):
         raise ValueRangeError(f"n_frames must be an integer, got {n_frames!r}")
@@ -286,7 +286,7 @@ def iter_frames(
         ConfigError: unknown preset.
         ValueRangeError: ``n_frames < 1`` or a bad seed.
     """
-    _check_args(preset, n_frames, seed)
+    check_generate_args(preset, n_frames, seed)
     for i in range(int(start), int(start) + int(n_frames)):
         yield make_frame(preset, seed, i, people=people)
 
@@ -317,7 +317,7 @@ def generate(
         ConfigError: unknown preset.
         ValueRangeError: ``n_frames < 1`` or a bad seed.
     """
-    _check_args(preset, n_frames, seed)
+    check_generate_args(preset, n_frames, seed)
     it = iter_frames(preset, n_frames, seed, people=people)
     if progress:
         it = tqdm(it, total=n_frames, desc=f"synth {preset}", unit="frame")

@@ -5,6 +5,7 @@ Simple on purpose (notebook 00 uses them); :mod:`rposelib.viz` has the full view
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from rposelib import skeleton as sk
@@ -19,7 +20,6 @@ def show_depth(ax, depth: np.ndarray, vmax: float = 7.0, cmap: str = "viridis"):
     Returns:
         The matplotlib image (for a colour bar).
     """
-    import matplotlib.pyplot as plt
 
     cm = plt.get_cmap(cmap).copy()
     cm.set_bad("black")

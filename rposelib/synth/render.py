@@ -18,10 +18,10 @@ import os
 import numpy as np
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-import open3d as o3d  # noqa: E402
-import open3d.core as o3c  # noqa: E402
+import open3d as o3d
+import open3d.core as o3c
 
-from rposelib.camera import Camera  # noqa: E402
+from rposelib.camera import Camera
 
 __all__ = ["camera_rays", "render_background", "render_meshes", "render_scene"]
 

@@ -7,7 +7,7 @@
 * :mod:`rposelib.viz.browse` — worst cases, slider / dropdown browsers,
   variants side by side.
 * :mod:`rposelib.viz.export` — self-contained HTML (plotly.js embedded).
-* :mod:`rposelib.viz.browser` — headless Chromium check of exported HTML.
+* :mod:`rposelib.viz.skeleton3d` — matplotlib: a skeleton on a 3D axis.
 * :mod:`rposelib.viz.sources` — test frames (tiny set or synth) and the
   pipeline's predictions when its checkpoints exist.
 * :mod:`rposelib.viz.fake` — ground truth plus noise standing in for

@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 import plotly.graph_objects as go
+import plotly.io as pio
 from plotly.subplots import make_subplots
 
 from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.frames import Frame
+from rposelib.metrics import match_people
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
 from rposelib.viz.viewer3d import _poses, frame_figure, per_joint_errors_cm, scene_layout
 
@@ -162,7 +164,6 @@ def match_to_gt(
         matched to each ground-truth person (-1: nobody), and per frame the
         number of predictions matched to no one (false detections).
     """
-    from rposelib.metrics import match_people
 
     if len(people3d) != len(frames):
         raise ShapeError(f"got {len(people3d)} prediction arrays for {len(frames)} frames")
@@ -419,7 +420,6 @@ def _display_output(fig: go.Figure) -> dict[str, Any]:
     notebooks); plotly's own JSON MIME type where that renderer has none (e.g.
     ``"browser"``), so the panel never ends up empty.
     """
-    import plotly.io as pio
 
     data = fig._repr_mimebundle_()
     if not data:

@@ -18,6 +18,8 @@ import numpy as np
 
 from rposelib.errors import ValueRangeError
 from rposelib.frames import Frame
+from rposelib.synth import generate
+from rposelib.viz.browse import match_to_gt, take_matched, unmatched_rows
 
 __all__ = ["load_test_frames", "PipelinePredictions", "pipeline_predictions"]
 
@@ -44,7 +46,6 @@ def load_test_frames(preset: str, n_frames: int, seed: int = 0) -> tuple[list[Fr
             return frames, f"tiny test set {preset}_test (first {len(frames)} frames)"
     except Exception:  # noqa: BLE001 - any failure means "not shipped": generate instead
         pass
-    from rposelib.synth import generate
 
     return generate(preset, n_frames, seed=seed), f"synth.generate({preset!r}, {n_frames}, {seed})"
 
@@ -95,7 +96,6 @@ def pipeline_predictions(
     missing = [str(p) for p in paths.values() if not p.is_file()]
     if missing:
         return None, f"pipeline checkpoints missing: {', '.join(missing)}"
-    from rposelib.viz.browse import match_to_gt, take_matched, unmatched_rows
 
     pipe = Pipeline.from_pretrained(variant=variant, setting=setting)
     if not frames:

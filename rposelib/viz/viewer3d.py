@@ -99,7 +99,7 @@ def depth_point_cloud(
     if voxel_size and len(pts):
         if voxel_size < 0:
             raise ValueRangeError(f"voxel_size must be >= 0 metres, got {voxel_size}")
-        import open3d as o3d  # imported lazily: heavy, only needed here
+        import open3d as o3d
 
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
         pts = np.asarray(pcd.voxel_down_sample(float(voxel_size)).points, dtype=np.float32)

@@ -28,15 +28,41 @@ training and a test sequence, as the paper's haggling_a3 / haggling_b3).
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
+import torch
 
+from rposelib.benchmarks import load_benchmark
 from rposelib.config import BUILD_DIR, is_smoke
+from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.detectors import train_detector
+from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.synthetic import SPLIT_SEEDS, Experiment, prepare_synth_experiment
+from rposelib.metrics import tables_to_markdown
+from rposelib.pipeline import Pipeline
+from rposelib.pose2d.detector import Detector
+from rposelib.pose2d.models import build_model, count_parameters
+from rposelib.pose2d.train import TrainConfig, evaluate_detector
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, make_source
+from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import SHIPPED_DIR, VARIANTS, load_variants
+from rposelib.pose3d.train import (
+    COMPACT,
+    PAPER,
+    evaluate_lifted_set,
+    train_variants,
+    variant_tables,
+    with_overrides,
+)
+from rposelib.skeleton import BODY_PART_NAMES
+from rposelib.synth import generate
 
 TINY_SETS = ("itop_train", "itop_test", "panoptic_train", "panoptic_test")
 SETTINGS = ("itop", "panoptic")
@@ -46,29 +72,42 @@ DEFAULT_FRAMES = {"itop": (2500, 200, 400), "panoptic": (1000, 100, 200)}
 SMOKE_FRAMES = {"itop": (120, 30, 40), "panoptic": (60, 20, 20)}
 
 
-def add_study_arguments(p: argparse.ArgumentParser) -> None:
-    """Options of ``rpose reproduce``."""
-    p.add_argument("--out", default=str(BUILD_DIR), help="build folder (report in OUT/report)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every stage")
-    p.add_argument("--smoke", action="store_true", help="tiny work (as the test command)")
-    p.add_argument("--paper", action="store_true", help="the paper's training settings (GPU)")
-    p.add_argument("--settings", nargs="*", default=list(SETTINGS), choices=SETTINGS)
-    p.add_argument("--detector", default=None, help="2D detector checkpoint (default: shipped)")
-    p.add_argument("--train2d", action="store_true", help="train a fresh MPM first")
-    p.add_argument("--train2d-minutes", type=float, default=30.0, help="its time budget")
-    p.add_argument("--itop", default=None, help="folder with the ITOP side-view .h5 files")
-    p.add_argument(
-        "--panoptic", default=None, help="Panoptic sequence folders TRAIN[,TEST] (Kinect data)"
-    )
-    p.add_argument("--max-real-frames", type=int, default=None, help="limit real frames per split")
-    p.add_argument("--frames", type=int, nargs=3, default=None, metavar=("TRAIN", "VAL", "TEST"))
-    p.add_argument("--device", default="cpu", help="torch device (2D CNN and regressor training)")
-    p.add_argument("--no-notebooks", action="store_true", help="do not execute the notebooks")
-    p.add_argument(
-        "--full-notebooks",
-        action="store_true",
-        help="execute the notebooks in default mode (minutes each) instead of the smoke mode",
-    )
+@dataclass
+class StudyOptions:
+    """What ``rpose reproduce`` runs (its options; see ``rpose reproduce --help``).
+
+    Attributes:
+        out: build folder (the report goes to ``out/report``).
+        seed: seed of every stage.
+        smoke: tiny work (as the test command).
+        paper: the paper's training settings (for a GPU).
+        settings: ``"itop"`` and/or ``"panoptic"``.
+        detector: 2D detector checkpoint (None = the shipped one).
+        train2d: train a fresh MPM first, within ``train2d_minutes``.
+        itop: folder with the ITOP side-view ``.h5`` files (real data for stage 3).
+        panoptic: Panoptic sequence folders ``TRAIN[,TEST]`` (real data for stage 3).
+        max_real_frames: limit of real frames per split.
+        frames: synthetic (train, val, test) frames per setting (None = the defaults).
+        device: torch device of the trainings.
+        no_notebooks: do not execute the notebooks.
+        full_notebooks: execute them in default mode instead of the smoke mode.
+    """
+
+    out: str = str(BUILD_DIR)
+    seed: int = 0
+    smoke: bool = False
+    paper: bool = False
+    settings: list[str] = field(default_factory=lambda: list(SETTINGS))
+    detector: str | None = None
+    train2d: bool = False
+    train2d_minutes: float = 30.0
+    itop: str | None = None
+    panoptic: str | None = None
+    max_real_frames: int | None = None
+    frames: tuple[int, int, int] | None = None
+    device: str = "cpu"
+    no_notebooks: bool = False
+    full_notebooks: bool = False
 
 
 # -- stage 1: data -----------------------------------------------------------------------------
@@ -115,12 +154,6 @@ def table1(
     detector_path: Path | None, test_frames: dict[str, list], repeats: int
 ) -> tuple[str, dict]:
     """Table 1 analogue: params and CPU FPS per CNN; F-score of the detector per setting."""
-    import torch
-
-    from rposelib.bench import load_benchmark
-    from rposelib.pose2d.detector import Detector
-    from rposelib.pose2d.models import build_model, count_parameters
-    from rposelib.pose2d.train import evaluate_detector
 
     bench = load_benchmark("pose2d")
     det = Detector.from_checkpoint(detector_path)
@@ -150,31 +183,28 @@ def table1(
     return head + "\n".join(rows) + "\n", numbers
 
 
-def train_detector(out: Path, minutes: float, seed: int, smoke: bool, device: str = "cpu") -> Path:
-    """Train an MPM on synthetic frames of both presets with ``rpose train2d``."""
-    from rposelib.cli import main
-
+def train_2d_detector(
+    out: Path, minutes: float, seed: int, smoke: bool, device: str = "cpu"
+) -> Path:
+    """Train an MPM on synthetic frames of both presets (what ``rpose train2d`` does)."""
     path = out / "pose2d" / "mpm_reproduce.pt"
     n = (40, 40) if smoke else (3000, 3000)
-    argv = [
-        "train2d", "--arch", "mpm", "--synth", f"itop:{n[0]},panoptic:{n[1]}",
-        "--epochs", "1" if smoke else "20", "--max-minutes", str(minutes),
-        "--seed", str(seed), "--out", str(path), "--device", device,
-    ]  # fmt: skip
-    if smoke:
-        argv += ["--steps-per-epoch", "3"]
-    if main(argv) != 0:
-        raise RuntimeError("rpose train2d failed")
+    cfg = TrainConfig(
+        arch="mpm",
+        epochs=1 if smoke else 20,
+        max_minutes=minutes,
+        seed=seed,
+        steps_per_epoch=3 if smoke else None,
+    )
+    train_detector(cfg, path, synth=f"itop:{n[0]},panoptic:{n[1]}", device=device)
     return path
 
 
 # -- stage 3: 3D --------------------------------------------------------------------------------
 
 
-def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any, dict, dict, dict]:
+def _real_sets(setting: str, args: StudyOptions, source: Any) -> tuple[Any, dict, dict, dict]:
     """Prior and lifted sets (train, val, test) from the real dataset of ``setting``."""
-    from rposelib.pairs import DEFAULT_LIFT_OPTIONS, LiftedSet, build_lifted_set
-    from rposelib.prior import LimbPrior
 
     limit = args.max_real_frames
     if setting == "itop":
@@ -206,7 +236,7 @@ def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any
                         prior,
                         mode,
                         keypoints=kps,
-                        lift_options=DEFAULT_LIFT_OPTIONS,
+                        lift_options=LiftOptions(),
                     )
                 )
         return {m: LiftedSet.concatenate(v) for m, v in out.items()}
@@ -224,22 +254,8 @@ def _real_sets(setting: str, args: argparse.Namespace, source: Any) -> tuple[Any
     )
 
 
-def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) -> dict:
+def run_setting(setting: str, args: StudyOptions, source: Any, out: Path) -> dict:
     """Pairs, four trained variants and the Table 2 analogue of one setting."""
-    from rposelib.metrics import tables_to_markdown
-    from rposelib.pairs import DEFAULT_LIFT_OPTIONS
-    from rposelib.regressor import VARIANTS
-    from rposelib.train3d import (
-        COMPACT,
-        PAPER,
-        SPLIT_SEEDS,
-        Experiment,
-        evaluate_lifted_set,
-        prepare_synth_experiment,
-        train_variants,
-        variant_tables,
-        with_overrides,
-    )
 
     smoke = args.smoke or is_smoke()
     base = with_overrides(PAPER if args.paper else COMPACT, seed=args.seed)
@@ -255,7 +271,7 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
             train=tr,
             val=va,
             test=te,
-            lift_options=dict(DEFAULT_LIFT_OPTIONS),
+            lift_options=LiftOptions().as_kwargs(),
         )
         data = f"real {setting} data"
     else:
@@ -286,7 +302,7 @@ def run_setting(setting: str, args: argparse.Namespace, source: Any, out: Path) 
     md = (
         f"Test set: {data}. 2D source: {exp.source}. Regressors: {base.setting} setting "
         f"(width {base.width}, {base.num_blocks} blocks, {base.epochs} epochs). "
-        f"Lifting options: {exp.lift_options or 'none (plain lifting)'}. "
+        f"Lifting: {LiftOptions.from_record(exp.lift_options).describe()}. "
         f"People: {report.summary()}.\n\n"
         + tables_to_markdown(tables, "ap")
         + "\n"
@@ -322,14 +338,12 @@ def shipped_tables(setting: str, exp: Any) -> dict | None:
     Returns:
         ``{"tables": label -> PartTable, "note": provenance text, "n_train_frames": ...}``.
     """
-    from rposelib.regressor_commands import SHIPPED_DIR, load_variants
-    from rposelib.train3d import variant_tables
 
     models, infos = load_variants(SHIPPED_DIR, setting)
     if not models:
         return None
-    opts = {tuple(sorted((i.get("lift_options") or {}).items())) for i in infos.values()}
-    if opts != {tuple(sorted((exp.lift_options or {}).items()))}:
+    opts = {LiftOptions.from_record(i.get("lift_options")) for i in infos.values()}
+    if opts != {LiftOptions.from_record(exp.lift_options)}:
         return None
     frames = sorted({str(i.get("n_train_frames", "?")) for i in infos.values()})
     note = (
@@ -353,9 +367,6 @@ def plot_parts(tables: dict, title: str, path: Path | None = None, metric: str =
         metric: ``"ap"`` or ``"mpjpe"``.
         ax: draw into these axes (default: a new figure).
     """
-    import matplotlib.pyplot as plt
-
-    from rposelib.skeleton import BODY_PART_NAMES
 
     fig, ax = (ax.figure, ax) if ax is not None else plt.subplots(figsize=(9, 3.6))
     n = len(tables)
@@ -381,17 +392,8 @@ def plot_parts(tables: dict, title: str, path: Path | None = None, metric: str =
 # -- the whole study ----------------------------------------------------------------------------
 
 
-def run_study(args: argparse.Namespace) -> int:
+def run_study(args: StudyOptions) -> int:
     """Run ``rpose reproduce``; returns the exit status."""
-    import torch
-
-    from rposelib.bench import load_benchmark
-    from rposelib.datasets.shards import load_tiny
-    from rposelib.pipeline import Pipeline
-    from rposelib.pose2d.detector import Detector
-    from rposelib.reproduce import execute_notebooks
-    from rposelib.synth import generate
-    from rposelib.train3d import SPLIT_SEEDS, make_source
 
     smoke = args.smoke or is_smoke()
     torch.set_num_threads(2)
@@ -427,7 +429,7 @@ def run_study(args: argparse.Namespace) -> int:
     print("[2/6] 2D: the detector and the Table 1 analogue", flush=True)
     det_path = Path(args.detector) if args.detector else None
     if args.train2d:
-        det_path = train_detector(out, args.train2d_minutes, args.seed, smoke, args.device)
+        det_path = train_2d_detector(out, args.train2d_minutes, args.seed, smoke, args.device)
     n2d = 10 if smoke else 150
     # the first frames of the 3D test stream (disjoint from every training seed)
     test2d = {s: generate(s, n2d, args.seed + SPLIT_SEEDS["test"]) for s in args.settings}
@@ -447,7 +449,6 @@ def run_study(args: argparse.Namespace) -> int:
         print(r["markdown"], flush=True)
         title = "single person (ITOP-like)" if setting == "itop" else "multi-person (Panoptic-like)"
         fig = report_dir / f"table2_{setting}.png"
-        import matplotlib.pyplot as plt
 
         plt.close(plot_parts(r["tables"], f"AP@10cm per body part, {title}", fig))
         md.append(f"## Table 2 analogue, {title}\n\n" + r["markdown"] + f"\n![]({fig.name})\n")

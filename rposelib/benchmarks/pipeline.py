@@ -15,10 +15,12 @@ from __future__ import annotations
 import argparse
 import time
 
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
 from rposelib.pipeline import STAGES, Pipeline
+from rposelib.synth import generate
 
 
 def cost_per_people(
@@ -44,7 +46,6 @@ def cost_per_people(
         pipeline returned), ``rendered`` (mean people actually placed), and the
         mean milliseconds of every stage plus ``total`` and ``3d`` (lifting + regressor).
     """
-    from rposelib.synth import generate
 
     torch.set_num_threads(threads)
     pipe = pipeline or Pipeline.from_pretrained(variant, setting="panoptic")
@@ -90,7 +91,6 @@ def format_table(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path=None):
     """Stacked bars of the per-stage time against the number of people."""
-    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     x = np.array([r["people"] for r in rows])

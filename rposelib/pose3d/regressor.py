@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import copy
 import os
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.config import DATA_DIR
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
 from rposelib.skeleton import NUM_JOINTS
 
@@ -68,12 +71,12 @@ __all__ = [
     "build_regressor",
     "count_parameters",
     "fuse_batchnorm",
-    "quantize_int8",
     "FastRegressor",
     "fast_regressor",
     "save_regressor",
     "load_regressor",
-    "regressor_input",
+    "load_variants",
+    "SHIPPED_DIR",
     "parameter_summary",
 ]
 
@@ -287,7 +290,7 @@ class PoseRegressor(nn.Module):
         ):
             raise ConfigError(
                 "a residual regressor needs shared input/target statistics "
-                "(fit_standardizer(..., shared=True)); see rposelib.regressor's docstring"
+                "(fit_standardizer(..., shared=True)); see rposelib.pose3d.regressor's docstring"
             )
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             getattr(self, name).copy_(torch.as_tensor(getattr(stats, name), dtype=torch.float32))
@@ -446,23 +449,6 @@ def fuse_batchnorm(model: PoseRegressor) -> PoseRegressor:
     return fused
 
 
-def quantize_int8(model: PoseRegressor) -> PoseRegressor:
-    """BN-folded copy with int8 dynamic quantisation of every Linear layer (CPU inference).
-
-    Weights are stored as int8 per output channel and activations quantised on the fly
-    (``torch.ao.quantization.quantize_dynamic``); see benchmarks/bench_regressor.py for
-    the speed and accuracy it buys.
-    """
-    import warnings
-
-    from torch.ao.quantization import quantize_dynamic
-
-    fused = fuse_batchnorm(model)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return quantize_dynamic(fused, {nn.Linear}, dtype=torch.qint8)
-
-
 class FastRegressor(nn.Module):
     """Inference-only regressor in metres, with everything foldable folded.
 
@@ -563,7 +549,6 @@ def _pack_int8(weight: torch.Tensor, bias: torch.Tensor) -> Any:
 
 def fast_regressor(model: PoseRegressor, int8: bool = False) -> FastRegressor:
     """The folded inference model (see :class:`FastRegressor`); quiet about deprecations."""
-    import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -573,20 +558,6 @@ def fast_regressor(model: PoseRegressor, int8: bool = False) -> FastRegressor:
 # -- inputs and checkpoints -----------------------------------------------------------------
 
 
-def regressor_input(
-    lifted: np.ndarray, conf: np.ndarray | None, variant: str
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Check and select what a variant consumes: (N, J, 3) metres and (N, J) conf or None."""
-    lifted = np.asarray(lifted, dtype=np.float32)
-    if lifted.ndim != 3 or lifted.shape[2] != 3:
-        raise ShapeError(f"lifted has {describe_array(lifted)}, expected (N, J, 3) metres")
-    if VARIANTS[variant]["channels"] == 4:
-        if conf is None:
-            raise ShapeError(f"variant {variant!r} needs per-joint confidences (N, J)")
-        return lifted, np.asarray(conf, dtype=np.float32)
-    return lifted, None
-
-
 def save_regressor(
     path: str | os.PathLike,
     model: PoseRegressor,
@@ -594,7 +565,6 @@ def save_regressor(
     extra: dict[str, Any] | None = None,
 ) -> Path:
     """Write a ``kind="regressor"`` checkpoint (config, weights, standardisation stats)."""
-    from rposelib.checkpoints import save_checkpoint
 
     return save_checkpoint(
         path,
@@ -621,7 +591,6 @@ def load_regressor(
     Raises:
         CheckpointError: not a regressor checkpoint, wrong variant, inconsistent weights.
     """
-    from rposelib.checkpoints import load_checkpoint
 
     ckpt = load_checkpoint(path, kind="regressor", model=variant)
     cfg_d = dict(ckpt["config"] or {})
@@ -639,3 +608,24 @@ def load_regressor(
         ) from exc
     model.eval()
     return (model, ckpt) if return_checkpoint else model
+
+
+#: Where the shipped compact checkpoints live (``<preset>_<variant>.pt``).
+SHIPPED_DIR = DATA_DIR / "regressor"
+
+
+def load_variants(folder: str | Path, setting: str = "compact") -> tuple[dict, dict]:
+    """Every ``<setting>-<variant>.pt`` (or ``<setting>_<variant>.pt``) regressor in ``folder``.
+
+    Returns:
+        variant -> model, and variant -> the checkpoint's ``trained_on``.
+    """
+    models, infos = {}, {}
+    for v in VARIANTS:
+        p = Path(folder) / f"{setting}-{v}.pt"
+        if not p.is_file():
+            p = Path(folder) / f"{setting}_{v}.pt"  # shipped naming: data/regressor/itop_rpose.pt
+        if p.is_file():
+            models[v], ck = load_regressor(p, variant=v, return_checkpoint=True)
+            infos[v] = ck.get("trained_on") or {}
+    return models, infos

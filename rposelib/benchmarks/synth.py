@@ -17,13 +17,14 @@ import argparse
 import os
 import time
 
+from rposelib.synth import make_frame
+
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
 TARGETS = {"itop": 100.0, "panoptic": 30.0}
 
 
 def _measure(preset: str, n: int, seed: int = 1) -> dict:
-    from rposelib.synth import make_frame
 
     make_frame(preset, seed, 10_000)  # warm up (imports, caches)
     stages: dict[str, float] = {}

@@ -32,20 +32,26 @@ for a fixed thread count.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import replace as dc_replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from torch.nn import functional as F  # noqa: N812
+from torch.nn import functional as F
 from tqdm.auto import tqdm
 
+from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
-from rposelib.regressor import (
+from rposelib.metrics import evaluate_frames
+from rposelib.pose3d.regressor import (
+    VARIANT_LABELS,
     VARIANTS,
     PoseRegressor,
     RegressorConfig,
@@ -54,6 +60,7 @@ from rposelib.regressor import (
     load_regressor,
     save_regressor,
 )
+from rposelib.skeleton import FLIP_PERM, TORSO
 
 __all__ = [
     "TrainConfig",
@@ -68,17 +75,9 @@ __all__ = [
     "predict_lifted_set",
     "evaluate_lifted_set",
     "variant_tables",
-    "find_detector",
-    "make_source",
-    "Experiment",
-    "SPLIT_SEEDS",
-    "fit_synth_prior",
-    "prepare_synth_experiment",
-    "shipped_prior",
     "train_variants",
     "matched_errors",
     "error_by_position",
-    "source_for",
     "shifted",
 ]
 
@@ -88,7 +87,7 @@ class TrainConfig:
     """Hyper-parameters of a training run.
 
     Attributes:
-        variant: regressor variant (:data:`rposelib.regressor.VARIANTS`).
+        variant: regressor variant (:data:`rposelib.pose3d.regressor.VARIANTS`).
         width, num_blocks, dropout: the network (see :class:`RegressorConfig`).
         epochs: passes over the training pairs.
         batch_size: mini-batch size (paper: 128).
@@ -199,7 +198,7 @@ class PairData:
 
     @classmethod
     def from_lifted_set(cls, ls: Any) -> PairData:
-        """Matched pairs of a :class:`rposelib.pairs.LiftedSet`."""
+        """Matched pairs of a :class:`rposelib.pose3d.pairs.LiftedSet`."""
         return cls(*ls.pairs())
 
     def __len__(self) -> int:
@@ -212,7 +211,6 @@ class PairData:
         lifting treat left and right alike, up to the principal point's offset), so
         the mirror images are extra training pairs for free.
         """
-        from rposelib.skeleton import FLIP_PERM
 
         sign = np.array([-1.0, 1.0, 1.0], np.float32)
         return PairData(
@@ -413,7 +411,6 @@ def strip_training_state(
         half: store the Linear weights as float16 (halves the size; loading casts back
             to float32).
     """
-    from rposelib.checkpoints import load_checkpoint, save_checkpoint
 
     ck = load_checkpoint(src, kind="regressor")
     extra = dict(ck.get("extra") or {})
@@ -444,7 +441,7 @@ def with_overrides(base: TrainConfig, **kw: Any) -> TrainConfig:
 
 
 def predict_lifted_set(model: PoseRegressor, ls: Any) -> np.ndarray:
-    """Refine every lifted person of a :class:`rposelib.pairs.LiftedSet`: (N, J, 3) metres."""
+    """Refine every lifted person of a :class:`rposelib.pose3d.pairs.LiftedSet`: (N, J, 3) metres."""
     conf = ls.conf if model.config.channels == 4 else None
     return model.predict(ls.lifted, conf)
 
@@ -458,7 +455,6 @@ def evaluate_lifted_set(ls: Any, poses: np.ndarray | None = None, threshold: flo
     Returns:
         (PartTable, MultiPersonReport).
     """
-    from rposelib.metrics import evaluate_frames
 
     preds, gts, gvs = ls.per_frame(poses)
     return evaluate_frames(preds, gts, gvs, threshold=threshold)
@@ -482,7 +478,6 @@ def variant_tables(
     Returns:
         label (``VARIANT_LABELS``) -> PartTable, in the paper's column order.
     """
-    from rposelib.regressor import VARIANT_LABELS
 
     out: dict[str, Any] = {}
     if baseline and "prior" in sets:
@@ -498,155 +493,9 @@ def variant_tables(
 
 # -- the experiment: data, training of every variant -----------------------------------------
 
-#: Default location of the pretrained MPM detector (issue 3b); used when it exists.
-DEFAULT_DETECTOR_GLOB = "pose2d/mpm*.pt"
-
-
-def find_detector(data_dir: str | os.PathLike | None = None) -> Path | None:
-    """The shipped 2D detector checkpoint (``data/pose2d/mpm*.pt``), or None."""
-    from rposelib.config import DATA_DIR
-
-    hits = sorted(Path(data_dir or DATA_DIR).glob(DEFAULT_DETECTOR_GLOB))
-    return hits[0] if hits else None
-
-
-def make_source(kind: str = "auto", detector: str | os.PathLike | None = None, seed: int = 0):
-    """A keypoint source for :mod:`rposelib.pairs`.
-
-    Args:
-        kind: ``"detector"`` (the pretrained 2D CNN), ``"gt"`` (noisy ground truth,
-            :class:`rposelib.pairs.NoisyGroundTruth2D`) or ``"auto"`` (the detector when
-            its checkpoint exists, else noisy ground truth).
-        detector: checkpoint path (default :func:`find_detector`).
-        seed: seed of the noisy ground-truth source.
-    """
-    from rposelib.pairs import DetectorSource, NoisyGroundTruth2D
-
-    if kind not in ("auto", "detector", "gt"):
-        raise ConfigError(f"unknown keypoint source {kind!r}; expected auto, detector or gt")
-    path = Path(detector) if detector else find_detector()
-    if kind == "gt" or (kind == "auto" and path is None):
-        return NoisyGroundTruth2D(seed=seed)
-    if path is None or not path.is_file():
-        raise ConfigError(
-            f"no 2D detector checkpoint found (looked for {detector or DEFAULT_DETECTOR_GLOB} "
-            "under data/); train one with `rpose train2d` or use --keypoints gt"
-        )
-    return DetectorSource.from_checkpoint(path)
-
-
-#: Offsets added to the experiment seed for the synthetic splits (chunk k of a split adds
-#: another 7919 k, see :func:`rposelib.pairs.synth_lifted_sets`).
-SPLIT_SEEDS: dict[str, int] = {"train": 11, "val": 12, "test": 13}
-
-
-@dataclass
-class Experiment:
-    """Lifted sets of one experiment, per split and lifting mode.
-
-    Attributes:
-        prior: the limb prior (fitted on ground-truth training poses).
-        source: the keypoint source's name.
-        train, val, test: mode (``"prior"``, ``"dummy"``) -> LiftedSet.
-        lift_options: keyword arguments of :func:`rposelib.lifting.lift` the sets were
-            lifted with (recorded with the regressors trained on them).
-    """
-
-    prior: Any
-    source: str
-    train: dict[str, Any]
-    val: dict[str, Any]
-    test: dict[str, Any]
-    lift_options: dict[str, Any] = field(default_factory=dict)
-
-    def pairs(self, split: str, variant: str) -> PairData:
-        """Training pairs of ``split`` for ``variant`` (its lifting mode)."""
-        return PairData.from_lifted_set(getattr(self, split)[VARIANTS[variant]["lifting"]])
-
-
-def fit_synth_prior(
-    preset: str, n_frames: int, seed: int, cache_dir: str | os.PathLike | None = None
-) -> Any:
-    """Limb prior fitted on the ground truth of ``synth.generate(preset, n_frames, seed)``."""
-    from rposelib import synth
-    from rposelib.pairs import fit_prior_from_frames
-    from rposelib.prior import LimbPrior
-
-    path = None
-    if cache_dir is not None:
-        path = Path(cache_dir) / f"prior-{preset}-{n_frames}-{seed}.npz"
-        if path.is_file():
-            return LimbPrior.load(path)
-    prior = fit_prior_from_frames(synth.generate(preset, n_frames, seed))
-    if path is not None:
-        prior.save(path)
-    return prior
-
-
-def shipped_prior(preset: str = "itop") -> Any:
-    """The limb prior shipped in ``data/prior/<preset>_synth.npz`` (None if absent)."""
-    from rposelib.config import DATA_DIR
-    from rposelib.prior import LimbPrior
-
-    path = DATA_DIR / "prior" / f"{preset}_synth.npz"
-    return LimbPrior.load(path) if path.is_file() else None
-
-
-def prepare_synth_experiment(
-    preset: str = "itop",
-    n_train: int = 6000,
-    n_val: int = 500,
-    n_test: int = 1000,
-    seed: int = 0,
-    source: Any = None,
-    cache_dir: str | os.PathLike | None = None,
-    modes: tuple[str, ...] = ("prior", "dummy"),
-    n_prior: int = 500,
-    progress: bool = True,
-    prior: Any = None,
-    lift_options: dict[str, Any] | None = None,
-) -> Experiment:
-    """Generate, detect, lift and cache the synthetic train / val / test sets.
-
-    Seeds: train ``seed + 11``, val ``seed + 12``, test ``seed + 13`` (:data:`SPLIT_SEEDS`;
-    streams of ``rposelib.synth`` disjoint from each other and from the embedded tiny sets,
-    which use seeds 1-4). The limb prior is ``prior`` if given, else the shipped
-    ``data/prior/<preset>_synth.npz`` (the one the pipeline uses), else one fitted on
-    ``n_prior`` frames of seed ``seed + 100``. ``lift_options`` go to
-    :func:`rposelib.lifting.lift` (None = :data:`rposelib.pairs.DEFAULT_LIFT_OPTIONS`,
-    ``{}`` = the paper's plain lifting). Cached under ``cache_dir`` (default
-    ``build/pairs``) keyed by every input, so a second call is a load.
-    """
-    from rposelib.config import BUILD_DIR
-    from rposelib.pairs import lift_options_or_default, synth_lifted_sets
-
-    cache = Path(cache_dir) if cache_dir is not None else BUILD_DIR / "pairs"
-    source = source if source is not None else make_source("auto")
-    if prior is None:
-        prior = shipped_prior(preset)
-    if prior is None:
-        prior = fit_synth_prior(preset, n_prior, seed + 100, cache)
-    opts = lift_options_or_default(lift_options)
-    kw = dict(
-        source=source,
-        prior=prior,
-        modes=modes,
-        cache_dir=cache,
-        progress=progress,
-        lift_options=opts,
-    )
-    return Experiment(
-        prior=prior,
-        source=source.name,
-        train=synth_lifted_sets(preset, n_train, seed + SPLIT_SEEDS["train"], **kw),
-        val=synth_lifted_sets(preset, n_val, seed + SPLIT_SEEDS["val"], **kw),
-        test=synth_lifted_sets(preset, n_test, seed + SPLIT_SEEDS["test"], **kw),
-        lift_options=opts,
-    )
-
 
 def train_variants(
-    experiment: Experiment,
+    experiment: Any,
     variants: tuple[str, ...] = tuple(VARIANTS),
     base: TrainConfig = COMPACT,
     out_dir: str | os.PathLike | None = None,
@@ -662,10 +511,6 @@ def train_variants(
     Returns:
         variant -> (model, history).
     """
-    import hashlib
-    import json
-
-    from rposelib.checkpoints import load_checkpoint
 
     out: dict[str, tuple[PoseRegressor, list[dict[str, float]]]] = {}
     for v in variants:
@@ -718,7 +563,7 @@ def matched_errors(ls: Any, poses: np.ndarray | None = None) -> tuple[np.ndarray
     """Per-joint errors of the matched people: ``(M, J)`` metres and their ``(M, J)`` valid mask.
 
     Args:
-        ls: a :class:`rposelib.pairs.LiftedSet`.
+        ls: a :class:`rposelib.pose3d.pairs.LiftedSet`.
         poses: (N, J, 3) predictions aligned with ``ls.lifted`` (default the lifted poses).
     """
     poses = ls.lifted if poses is None else np.asarray(poses)
@@ -745,7 +590,6 @@ def error_by_position(
     Returns:
         dict with ``centre`` (B,), ``mpjpe_cm`` (B,), ``ap10`` (B,), ``count`` (B,).
     """
-    from rposelib.skeleton import TORSO
 
     err, val = matched_errors(ls, poses)
     m = ls.match >= 0
@@ -767,21 +611,6 @@ def error_by_position(
     return out
 
 
-def source_for(trained_on: dict[str, Any] | None, seed: int = 0):
-    """The keypoint source a regressor was trained with (its checkpoint's ``trained_on``).
-
-    ``noisy_gt2d`` gives :class:`rposelib.pairs.NoisyGroundTruth2D`; any other name the
-    detector checkpoint ``data/pose2d/<name>.pt`` (or the default detector).
-    """
-    from rposelib.config import DATA_DIR
-
-    name = (trained_on or {}).get("source", "noisy_gt2d")
-    if name == "noisy_gt2d":
-        return make_source("gt", seed=seed)
-    path = DATA_DIR / "pose2d" / f"{name}.pt"
-    return make_source("detector", path if path.is_file() else None, seed=seed)
-
-
 def shifted(ls: Any, dx: float = 0.0, dz: float = 0.0) -> Any:
     """A copy of a LiftedSet with every lifted and true pose translated by ``(dx, 0, dz)`` m.
 
@@ -789,7 +618,6 @@ def shifted(ls: Any, dx: float = 0.0, dz: float = 0.0) -> Any:
     rigidly (a real lifting of a moved person would also see it from a slightly
     different angle, which this ignores).
     """
-    from dataclasses import replace as dc_replace
 
     t = np.asarray([dx, 0.0, dz], np.float32)
     return dc_replace(ls, lifted=ls.lifted + t, gt=ls.gt + t, info={**ls.info, "shift": [dx, dz]})

@@ -26,69 +26,141 @@ still without depth:
 not be (no valid depth anywhere on the person); those get the point
 ``(0, 0, 0)`` and must be treated as missed (:func:`lift_people` does).
 
-:func:`lift_people` combines lifting with the paper's acceptance rule and the
-limb prior (:mod:`rposelib.prior`) or the dummy fill of the R-Pose⁻ variant.
-It is what the regressor and the pipeline call.
+:func:`rposelib.pose3d.people.lift_people` combines lifting with the paper's
+acceptance rule and the limb prior or the dummy fill of the R-Pose⁻ variant.
 
-Everything is vectorised over people and joints. ``*_reference`` functions are
-straightforward per-person loops kept for tests and the speed benchmark.
+:class:`LiftOptions` holds the options of the window search and of the
+``max_gap`` guard, with the library's one default. Everything is vectorised
+over people and joints.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
 from rposelib.camera import Camera
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.skeleton import (
-    JOINT_NAMES,
-    NECK,
     NUM_JOINTS,
-    TORSO,
-    TRUNK_JOINTS,
 )
 
-if TYPE_CHECKING:  # pragma: no cover
-    from rposelib.prior import LimbPrior
-
 __all__ = [
+    "LiftOptions",
     "LiftResult",
-    "LiftedPeople",
     "lift",
-    "accept_people",
-    "dummy_fill",
-    "lift_people",
-    "DUMMY_VALUE",
-    "RECOVERED_CONFIDENCE",
-    "MIN_TRUNK_JOINTS",
-    "lift_reference",
-    "lift_people_reference",
     "GroundTruthLift",
     "ground_truth_keypoints",
     "lift_ground_truth",
 ]
 
-#: The R-Pose⁻ dummy value: a missed joint is put at the camera origin
-#: ``(0, 0, 0)``. This is what the authors' inference code produces for a
-#: landmark that was not detected (its keypoint is ``(0, 0)`` with no depth,
-#: which lifts to the origin), and it is what :func:`lift` writes for
-#: undetected joints. After standardisation it is a far-off, constant input
-#: that the regressor can recognise as "missing", but the residual network
-#: then has to regress the whole joint position, which is why R-Pose⁻ loses
-#: accuracy when many joints are missed (multi-person scenes).
-DUMMY_VALUE: float = 0.0
 
-#: Confidence given to joints recovered by the limb prior in the R-Pose*
-#: input (the paper's σ = 0.1).
-RECOVERED_CONFIDENCE: float = 0.1
+# --------------------------------------------------------------------------------------
+# options
+# --------------------------------------------------------------------------------------
+#: Keyword values of :func:`lift` when a lifting record does not name them: the
+#: paper's plain lifting (no ``max_gap`` guard).
+_PLAIN_RECORD: dict[str, Any] = {
+    "window": 5,
+    "max_window": 21,
+    "window_metres": None,
+    "max_gap": None,
+}
 
-#: The acceptance rule needs Neck and Torso plus this many of the shoulders and hips.
-MIN_TRUNK_JOINTS: int = 2
-_TRUNK = np.asarray(TRUNK_JOINTS, np.int64)
+
+@dataclass(frozen=True)
+class LiftOptions:
+    """How landmarks are lifted: the window search and the ``max_gap`` guard.
+
+    ``LiftOptions()`` is the library's one default, used wherever lifting
+    options are left out (the training pairs, the regressors' records, the
+    pipeline, ``rpose train3d``): the paper's lifting plus the ``max_gap``
+    guard of 0.5 m (a reading farther than that from the person's median depth
+    is a hole, e.g. a hand on the silhouette edge that hits the wall behind).
+    :meth:`plain` is the paper's lifting without the guard.
+
+    Attributes:
+        window: side (pixels) of the first window of the missing-depth search.
+        max_window: largest window side (pixels) before the person's median depth.
+        window_metres: first window's side in metres on the person (None = pixels).
+        max_gap: metres, or None (= no guard).
+    """
+
+    window: int = 5
+    max_window: int = 21
+    window_metres: float | None = None
+    max_gap: float | None = 0.5
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.window, int) and self.window >= 1):
+            raise ValueRangeError(f"LiftOptions.window must be an int >= 1, got {self.window!r}")
+        if not (isinstance(self.max_window, int) and self.max_window >= self.window):
+            raise ValueRangeError(
+                f"LiftOptions.max_window must be an int >= window ({self.window}), "
+                f"got {self.max_window!r}"
+            )
+        for name in ("window_metres", "max_gap"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueRangeError(
+                    f"LiftOptions.{name} must be None (off) or > 0 metres, got {v!r}"
+                )
+
+    @classmethod
+    def plain(cls) -> LiftOptions:
+        """The paper's lifting: no ``max_gap`` guard."""
+        return cls(max_gap=None)
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any] | None) -> LiftOptions:
+        """Options from a recorded dict (a checkpoint's ``trained_on["lift_options"]``).
+
+        A record lists the keyword arguments that were given to :func:`lift`;
+        keys it leaves out took :func:`lift`'s own values (plain lifting), so
+        ``{}`` or ``None`` is :meth:`plain`.
+
+        Raises:
+            ConfigError: a key that is not a lifting option.
+        """
+        rec = dict(record or {})
+        unknown = set(rec) - set(_PLAIN_RECORD)
+        if unknown:
+            raise ConfigError(
+                f"unknown lifting option(s) {sorted(unknown)}; expected some of "
+                f"{sorted(_PLAIN_RECORD)}"
+            )
+        return cls(**{**_PLAIN_RECORD, **rec})
+
+    @classmethod
+    def coerce(cls, options: LiftOptions | Mapping[str, Any] | None) -> LiftOptions:
+        """``options`` as LiftOptions: None = ``LiftOptions()``, a dict = :meth:`from_record`."""
+        if options is None:
+            return cls()
+        if isinstance(options, LiftOptions):
+            return options
+        if isinstance(options, Mapping):
+            return cls.from_record(options)
+        raise ConfigError(
+            f"lift_options must be LiftOptions, a dict or None, got {type(options).__name__}"
+        )
+
+    def as_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`lift` (also the record saved with models)."""
+        return asdict(self)
+
+    def describe(self) -> str:
+        """One phrase for logs and reports, e.g. ``"max_gap 0.5 m"`` or ``"plain lifting"``."""
+        gap = "plain lifting" if self.max_gap is None else f"max_gap {self.max_gap:g} m"
+        extra = [
+            f"{k} {v}"
+            for k, v in self.as_kwargs().items()
+            if k != "max_gap" and v != _PLAIN_RECORD[k]
+        ]
+        return ", ".join([gap, *extra])
 
 
 # --------------------------------------------------------------------------------------
@@ -130,58 +202,6 @@ class LiftResult:
     @property
     def num_people(self) -> int:
         return int(self.points.shape[0])
-
-
-@dataclass
-class LiftedPeople:
-    """Lifted, accepted and completed people of one frame (or a batch of frames).
-
-    Attributes:
-        points: (K, J, 3) float32 metres, camera frame, for the K accepted
-            people; missed joints are filled (by the prior or the dummy value).
-        indices: (K,) int64, the row of each accepted person in the input
-            ``keypoints2d``.
-        detected: (K, J) bool, the 2D landmark was detected (score > 0).
-        depth_recovered: (K, J) bool, detected, depth taken from the neighbourhood.
-        depth_failed: (K, J) bool, detected but no depth found (then filled as missed).
-        recovered: (K, J) bool, missed joints (not detected, or no depth) that
-            were filled: by the limb prior in ``mode="prior"``, by the dummy
-            value in ``mode="dummy"``.
-        confidence: (K, J) float32, the 2D score for lifted joints,
-            :data:`RECOVERED_CONFIDENCE` for prior-recovered joints and 0 for
-            dummy-filled ones (the 4th input column of R-Pose*).
-        reasons: list of P entries, ``None`` for accepted people, else why the
-            person was rejected.
-        mode: ``"prior"`` or ``"dummy"``.
-        frame_index: (K,) int64 frame of each accepted person (all 0 for one frame).
-    """
-
-    points: np.ndarray
-    indices: np.ndarray
-    detected: np.ndarray
-    depth_recovered: np.ndarray
-    depth_failed: np.ndarray
-    recovered: np.ndarray
-    confidence: np.ndarray
-    reasons: list[str | None] = field(default_factory=list)
-    mode: str = "prior"
-    frame_index: np.ndarray | None = None
-
-    @property
-    def num_people(self) -> int:
-        """Number K of accepted people."""
-        return int(self.points.shape[0])
-
-    @property
-    def rejected(self) -> list[tuple[int, str]]:
-        """``(input row, reason)`` of every rejected person."""
-        return [(i, r) for i, r in enumerate(self.reasons) if r is not None]
-
-    def features(self, with_confidence: bool = False) -> np.ndarray:
-        """Regressor input: (K, J, 3) points, or (K, J, 4) with the confidence column."""
-        if not with_confidence:
-            return self.points
-        return np.concatenate([self.points, self.confidence[..., None]], axis=-1).astype(np.float32)
 
 
 # --------------------------------------------------------------------------------------
@@ -308,7 +328,9 @@ def lift(
         max_gap: if given (metres), readings farther than this from the
             person's median depth count as holes (e.g. a hand on the
             silhouette edge that hits the wall behind). ``None`` (the paper's
-            behaviour) keeps every reading.
+            behaviour) keeps every reading. This function is the mechanism and
+            lifts plainly unless told; the library's default options are
+            :class:`LiftOptions` (``lift(..., **LiftOptions().as_kwargs())``).
         frame_index: (P,) int, the frame of each person when ``depth`` is (F, H, W).
 
     Returns:
@@ -569,248 +591,16 @@ def _window_mean(
 # --------------------------------------------------------------------------------------
 # acceptance rule and dummy fill
 # --------------------------------------------------------------------------------------
-def accept_people(detected: np.ndarray) -> tuple[np.ndarray, list[str | None]]:
-    """The paper's rule: keep a person with Neck and Torso and at least two of the
-    shoulders and hips.
-
-    Args:
-        detected: (P, J) bool, landmarks available (detected, and with depth
-            when called after lifting).
-
-    Returns:
-        keep: (P,) bool.
-        reasons: P entries, ``None`` for kept people, else a sentence naming
-            what is missing, e.g. ``"missing Neck; only 1 of R_Shoulder, ... (needs 2)"``.
-    """
-    det = np.asarray(detected)
-    if det.ndim != 2 or det.shape[1] != NUM_JOINTS or det.dtype != bool:
-        raise ShapeError(f"detected has {describe_array(det)}, expected (P, {NUM_JOINTS}) bool")
-    n_trunk = det[:, _TRUNK].sum(axis=1)
-    keep = det[:, NECK] & det[:, TORSO] & (n_trunk >= MIN_TRUNK_JOINTS)
-    reasons: list[str | None] = [None] * det.shape[0]
-    if keep.all():
-        return keep, reasons
-    trunk_names = ", ".join(JOINT_NAMES[j] for j in TRUNK_JOINTS)
-    for p in np.nonzero(~keep)[0]:
-        parts = []
-        if det[p].sum() == 0:
-            reasons[p] = "no landmark detected"
-            continue
-        missing = [JOINT_NAMES[j] for j in (NECK, TORSO) if not det[p, j]]
-        if missing:
-            parts.append("missing " + " and ".join(missing))
-        if n_trunk[p] < MIN_TRUNK_JOINTS:
-            parts.append(f"only {int(n_trunk[p])} of {trunk_names} (needs {MIN_TRUNK_JOINTS})")
-        reasons[p] = "; ".join(parts)
-    return keep, reasons
-
-
-def dummy_fill(
-    points: np.ndarray, detected: np.ndarray, value: float = DUMMY_VALUE
-) -> tuple[np.ndarray, np.ndarray]:
-    """The R-Pose⁻ variant: missed joints get a constant dummy value.
-
-    Args:
-        points: (P, J, 3) metres; values at missed joints are ignored (may be NaN).
-        detected: (P, J) bool, joints to keep.
-        value: the dummy coordinate, default :data:`DUMMY_VALUE` = 0 (the
-            camera origin, as the authors' code produces for missed landmarks).
-
-    Returns:
-        poses: (P, J, 3) float32 with missed joints at ``(value, value, value)``.
-        filled: (P, J) bool, the joints that were filled (``~detected``).
-    """
-    pts = np.asarray(points)
-    det = np.asarray(detected)
-    if pts.ndim != 3 or pts.shape[-1] != 3 or det.shape != pts.shape[:2] or det.dtype != bool:
-        raise ShapeError(
-            f"points {describe_array(pts)} / detected {describe_array(det)}; expected "
-            "(P, J, 3) and (P, J) bool"
-        )
-    if not math.isfinite(value):
-        raise ValueRangeError(f"dummy value must be finite, got {value}")
-    out = np.where(det[..., None], pts, np.float32(value)).astype(np.float32)
-    if not np.isfinite(out).all():
-        raise ValueRangeError("points contain NaN or inf at detected joints")
-    return out, ~det
 
 
 # --------------------------------------------------------------------------------------
 # lift + accept + recover
 # --------------------------------------------------------------------------------------
-def lift_people(
-    keypoints2d: np.ndarray,
-    depth: np.ndarray,
-    camera: Camera,
-    prior: LimbPrior | None = None,
-    mode: str = "prior",
-    *,
-    recovered_confidence: float = RECOVERED_CONFIDENCE,
-    dummy_value: float = DUMMY_VALUE,
-    **lift_kwargs,
-) -> LiftedPeople:
-    """Lift, apply the acceptance rule and fill missed joints: the regressor's input.
-
-    A joint counts as *missed* when it was not detected in 2D or when no depth
-    could be found for it (``depth_failed``). The acceptance rule is applied to
-    the available joints; accepted people then get their missed joints filled.
-
-    Args:
-        keypoints2d: (P, J, 3) u, v, score (score 0 = not detected).
-        depth: (H, W) float32 metres (or (F, H, W) with ``frame_index=`` in ``lift_kwargs``).
-        camera: the depth camera.
-        prior: the fitted limb prior; required for ``mode="prior"``.
-        mode: ``"prior"`` (R-Pose / R-Pose*) or ``"dummy"`` (R-Pose⁻).
-        recovered_confidence: confidence of prior-recovered joints (R-Pose*).
-        dummy_value: the fill of ``mode="dummy"`` (see :data:`DUMMY_VALUE`).
-        **lift_kwargs: passed to :func:`lift` (window, max_window, window_metres,
-            max_gap, frame_index).
-
-    Returns:
-        :class:`LiftedPeople` for the accepted people, with the reasons for the rejected.
-    """
-    if mode not in ("prior", "dummy"):
-        raise ConfigError(f"unknown lift_people mode {mode!r}; expected 'prior' or 'dummy'")
-    if mode == "prior" and prior is None:
-        raise ConfigError("lift_people(mode='prior') needs a fitted LimbPrior (prior=...)")
-    res = lift(keypoints2d, depth, camera, **lift_kwargs)
-    avail = res.available
-    keep, reasons = accept_people(avail)
-    everyone = bool(keep.all())
-    if not everyone:
-        for p in np.nonzero(~keep & res.detected.any(axis=1) & ~avail.any(axis=1))[0]:
-            reasons[p] = "no valid depth on any detected landmark"
-    idx = np.arange(keep.size, dtype=np.int64) if everyone else np.flatnonzero(keep)
-    pts = res.points if everyone else res.points[idx]
-    av = avail if everyone else avail[idx]
-    if mode == "prior":
-        pts, filled = prior.recover(pts, av)  # type: ignore[union-attr]
-        filled_conf = recovered_confidence
-    else:
-        pts, filled = dummy_fill(pts, av, dummy_value)
-        filled_conf = 0.0
-    score = np.asarray(keypoints2d)[:, :, 2]
-    score = score if everyone else score[idx]
-    conf = np.where(av, score, np.float32(filled_conf) * filled).astype(np.float32)
-    fi = lift_kwargs.get("frame_index")
-    if fi is None:
-        frame_index = np.zeros(idx.size, dtype=np.int64)
-    else:
-        frame_index = np.asarray(fi, np.int64) if everyone else np.asarray(fi, np.int64)[idx]
-    return LiftedPeople(
-        points=pts,
-        indices=idx,
-        detected=res.detected if everyone else res.detected[idx],
-        depth_recovered=res.depth_recovered if everyone else res.depth_recovered[idx],
-        depth_failed=res.depth_failed if everyone else res.depth_failed[idx],
-        recovered=filled,
-        confidence=conf,
-        reasons=reasons,
-        mode=mode,
-        frame_index=frame_index,
-    )
 
 
 # --------------------------------------------------------------------------------------
 # straightforward per-person references (tests and benchmark)
 # --------------------------------------------------------------------------------------
-def lift_reference(
-    keypoints2d: np.ndarray,
-    depth: np.ndarray,
-    camera: Camera,
-    *,
-    window: int = 5,
-    max_window: int = 21,
-) -> LiftResult:
-    """Per-person, per-joint Python loop version of :func:`lift` (pixel windows only).
-
-    Slow on purpose: it is the readable reference the vectorised code is
-    tested and benchmarked against.
-    """
-    kp = np.asarray(keypoints2d, dtype=np.float64)
-    d = np.asarray(depth)
-    H, W = d.shape
-    P, J = kp.shape[:2]
-    points = np.zeros((P, J, 3), np.float32)
-    det = kp[..., 2] > 0
-    rec = np.zeros((P, J), bool)
-    failed = np.zeros((P, J), bool)
-    zs = np.zeros((P, J), np.float32)
-    src = np.zeros((P, J), np.int8)
-    for p in range(P):
-        zp = [0.0] * J
-        for j in range(J):
-            if not det[p, j]:
-                continue
-            u, v = kp[p, j, 0], kp[p, j, 1]
-            ui, vi = int(np.rint(u)), int(np.rint(v))
-            if 0 <= ui < W and 0 <= vi < H and d[vi, ui] > 0:
-                zp[j] = float(d[vi, ui])
-                src[p, j] = 1
-                continue
-            r0 = window // 2
-            step = 0
-            while True:
-                r = min(r0 if step == 0 else max(r0, 1) * 2**step, max_window // 2)
-                vals = [
-                    float(d[y, x])
-                    for y in range(vi - r, vi + r + 1)
-                    for x in range(ui - r, ui + r + 1)
-                    if 0 <= y < H and 0 <= x < W and d[y, x] > 0
-                ]
-                if vals:
-                    zp[j] = sum(vals) / len(vals)
-                    src[p, j] = 2 if step == 0 else 3
-                    break
-                if r >= max_window // 2:
-                    break
-                step += 1
-        have = [zp[j] for j in range(J) if zp[j] > 0]
-        med = float(np.median(have)) if have else 0.0
-        for j in range(J):
-            if not det[p, j]:
-                continue
-            if zp[j] <= 0:
-                if med > 0:
-                    zp[j] = med
-                    src[p, j] = 4
-                else:
-                    failed[p, j] = True
-                    continue
-            rec[p, j] = src[p, j] >= 2
-            u, v, z = kp[p, j, 0], kp[p, j, 1], zp[j]
-            points[p, j] = (z * (u - camera.cx) / camera.fx, z * (v - camera.cy) / camera.fy, z)
-            zs[p, j] = z
-    return LiftResult(points, det, rec, failed, zs, src)
-
-
-def lift_people_reference(
-    keypoints2d: np.ndarray,
-    depth: np.ndarray,
-    camera: Camera,
-    prior: LimbPrior,
-    **lift_kwargs,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-person loop version of ``lift_people(mode="prior")``.
-
-    Returns:
-        points: (K, J, 3) float32 of the accepted people; indices: (K,) int64.
-    """
-    from rposelib.prior import recover_reference
-
-    res = lift_reference(keypoints2d, depth, camera, **lift_kwargs)
-    out, idx = [], []
-    for p in range(res.num_people):
-        av = res.detected[p] & ~res.depth_failed[p]
-        n_trunk = sum(bool(av[j]) for j in TRUNK_JOINTS)
-        if not (av[NECK] and av[TORSO] and n_trunk >= MIN_TRUNK_JOINTS):
-            continue
-        pts, _ = recover_reference(res.points[p : p + 1], av[None], prior)
-        out.append(pts[0])
-        idx.append(p)
-    if not out:
-        return np.zeros((0, NUM_JOINTS, 3), np.float32), np.zeros(0, np.int64)
-    return np.stack(out).astype(np.float32), np.asarray(idx, np.int64)
 
 
 # --------------------------------------------------------------------------------------
@@ -879,7 +669,7 @@ def lift_ground_truth(
     Args:
         frames: frames with ground truth (all with the same camera for one batched call).
         keypoints: per frame (P_i, J, 3) u, v, score in the order of ``frame.people``
-            (e.g. :func:`ground_truth_keypoints` or ``rposelib.pairs.NoisyGroundTruth2D``);
+            (e.g. :func:`ground_truth_keypoints` or ``rposelib.pose3d.pairs.NoisyGroundTruth2D``);
             ``None`` = the exact projections.
         **lift_kwargs: passed to :func:`lift`.
 

@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from rposelib.datasets.shards import write_shards
+from rposelib.synth.generate import check_generate_args, iter_frames
+
 __all__ = ["register", "run_generate"]
 
 
@@ -40,10 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_generate(args: argparse.Namespace) -> int:
     """Run ``rpose generate``; returns the exit status."""
-    from rposelib.datasets.shards import write_shards
-    from rposelib.synth.generate import _check_args, iter_frames
 
-    _check_args(args.preset, args.frames, args.seed)
+    check_generate_args(args.preset, args.frames, args.seed)
     meta = {
         "command": (
             f"rpose generate --preset {args.preset} --frames {args.frames} --seed {args.seed} "

@@ -22,7 +22,7 @@ positive. :meth:`LimbPrior.recover` walks :data:`~rposelib.skeleton.LIMB_ORDER`
 from the spine so that a parent limb is always placed before its children;
 it is vectorised over people (the only Python loop is over the 14 limbs).
 
-Fallbacks (the acceptance rule of :func:`rposelib.lifting.accept_people`
+Fallbacks (the acceptance rule of :func:`rposelib.pose3d.lifting.accept_people`
 normally guarantees that they are not needed):
 
 * a missed spine joint (Neck or Torso) with the other one present is placed
@@ -42,11 +42,13 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from rposelib.config import DATA_DIR
 from rposelib.errors import DataFormatError, ShapeError, ValueRangeError, describe_array
 from rposelib.skeleton import (
     FLIP_PERM,
@@ -58,22 +60,17 @@ from rposelib.skeleton import (
     NUM_JOINTS,
     NUM_LIMBS,
     PARENT_LIMB,
-    SPINE_JOINTS,
     SPINE_LIMB,
-    TRUNK_JOINTS,
 )
 
 __all__ = [
     "LimbPrior",
     "limb_features",
     "gaussian_condition",
-    "recover_reference",
     "PRIOR_FORMAT",
     "DEFAULT_PRIOR_PATH",
-    "fit_synthetic",
-    "simulate_missed",
-    "LIMB_END_JOINTS",
-    "plot_pose_3d",
+    "shipped_prior",
+    "check_points",
 ]
 
 #: Format tag stored in saved priors.
@@ -81,7 +78,7 @@ PRIOR_FORMAT = "rposelib-limb-prior-v1"
 
 #: Where the small prior fitted on the embedded synthetic ITOP-like training
 #: shard lives (see data/README.md).
-DEFAULT_PRIOR_PATH = Path(__file__).resolve().parent.parent / "data" / "prior" / "itop_synth.npz"
+DEFAULT_PRIOR_PATH = DATA_DIR / "prior" / "itop_synth.npz"
 
 #: Shortest limb (metres) that defines a direction; shorter limbs are skipped
 #: when fitting and fall back to the marginal mean when conditioning.
@@ -419,7 +416,7 @@ class LimbPrior:
             ShapeError: wrong shapes or dtypes. ValueRangeError: NaN or inf at a
             detected joint.
         """
-        pts_in, det = _check_points(points, detected)
+        pts_in, det = check_points(points, detected)
         out = np.array(pts_in, dtype=np.float32)  # detected joints are copied unchanged
         recovered = np.zeros_like(det)
         if det.shape[0] == 0 or det.all():
@@ -591,7 +588,6 @@ class LimbPrior:
 
 def _write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
     """Like :func:`numpy.savez`, but byte-for-byte reproducible (fixed zip timestamps)."""
-    import zipfile
 
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as zf:
         for name, arr in arrays.items():
@@ -601,7 +597,7 @@ def _write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
                 np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
 
 
-def _check_points(points: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def check_points(points: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pts = np.asarray(points)
     det = np.asarray(detected)
     if pts.ndim != 3 or pts.shape[1:] != (NUM_JOINTS, 3):
@@ -620,208 +616,7 @@ def _check_points(points: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray,
     return pts, det
 
 
-def recover_reference(
-    points: np.ndarray, detected: np.ndarray, prior: LimbPrior
-) -> tuple[np.ndarray, np.ndarray]:
-    """Straightforward per-person loop version of :meth:`LimbPrior.recover`.
-
-    Solves the conditional Gaussian for each missed joint with
-    :func:`numpy.linalg.solve`; kept readable as the reference for tests and
-    the speed benchmark.
-    """
-    pts_in, det = _check_points(points, detected)
-    pts_in = pts_in.astype(np.float64)
-    P = pts_in.shape[0]
-    out = np.zeros((P, NUM_JOINTS, 3))
-    recovered = np.zeros((P, NUM_JOINTS), bool)
-    for p in range(P):
-        x = np.where(det[p][:, None], pts_in[p], 0.0)
-        have = det[p].copy()
-        a0, b0 = LIMBS[SPINE_LIMB]
-        m = prior.limb_mean[SPINE_LIMB]
-        sv = m[:3] / max(np.linalg.norm(m[:3]), 1e-9) * max(m[3], 1e-3)
-        if have[a0] and not have[b0]:
-            x[b0] = x[a0] + sv
-            have[b0] = recovered[p, b0] = True
-        elif have[b0] and not have[a0]:
-            x[a0] = x[b0] - sv
-            have[a0] = recovered[p, a0] = True
-        for li in LIMB_ORDER[1:]:
-            a, b = LIMBS[li]
-            if have[b] or not have[a]:
-                continue
-            pa, pb = LIMBS[PARENT_LIMB[li]]
-            pv = x[pb] - x[pa]
-            pl = float(np.linalg.norm(pv))
-            if have[pa] and have[pb] and pl > MIN_LIMB_LENGTH:
-                fp = np.concatenate([pv / pl, [pl]])
-                S = prior.pair_cov[li]
-                mu = prior.pair_mean[li, 4:] + S[4:, :4] @ np.linalg.solve(
-                    S[:4, :4], fp - prior.pair_mean[li, :4]
-                )
-            else:
-                mu = prior.limb_mean[li].copy()
-            n = float(np.linalg.norm(mu[:3]))
-            if n > 1e-6:
-                d = mu[:3] / n
-            else:
-                md = prior.limb_mean[li, :3]
-                d = md / max(np.linalg.norm(md), 1e-9)
-            length = max(float(mu[3]), 0.1 * float(prior.limb_mean[li, 3]))
-            x[b] = x[a] + d * length
-            have[b] = recovered[p, b] = True
-        x[~have] = 0.0
-        x[det[p]] = pts_in[p][det[p]]
-        out[p] = x
-    return out.astype(np.float32), recovered
-
-
-def fit_synthetic(preset: str, n_frames: int, seed: int, *, mirror: bool = True) -> LimbPrior:
-    """Fit a prior on the ground-truth poses of freshly generated synthetic frames.
-
-    Args:
-        preset: ``"itop"`` or ``"panoptic"`` (see :func:`rposelib.synth.generate`).
-        n_frames: frames to generate.
-        seed: generator seed (use one disjoint from the test sets').
-        mirror: also fit on the left-right mirrored poses.
-    """
-    from rposelib.synth import generate
-
-    frames = generate(preset, n_frames, seed, progress=True)
-    poses = np.concatenate([f.joints3d() for f in frames])
-    valid = np.concatenate([f.valid() for f in frames])
-    return LimbPrior.fit(
-        poses,
-        valid,
-        mirror=mirror,
-        source=f"rposelib.synth.generate({preset!r}, {n_frames}, seed={seed}) ground truth",
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m rposelib.prior --preset itop --frames 2000 --seed 7001 --out PATH``."""
-    import argparse
-
-    ap = argparse.ArgumentParser(description="Fit the limb prior on synthetic training poses.")
-    ap.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
-    ap.add_argument("--frames", type=int, default=2000)
-    ap.add_argument("--seed", type=int, default=7001)
-    ap.add_argument("--no-mirror", action="store_true", help="do not add mirrored poses")
-    ap.add_argument("--out", default=str(DEFAULT_PRIOR_PATH))
-    a = ap.parse_args(argv)
-    prior = fit_synthetic(a.preset, a.frames, a.seed, mirror=not a.no_mirror)
-    path = prior.save(a.out)
-    print(f"wrote {path} ({path.stat().st_size} bytes) from {prior.provenance['num_poses']} poses")
-    for row in prior.summary():
-        print(f"  {row['limb']:<22} {row['length_m']:.3f} ± {row['length_std_m']:.3f} m")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
-#: Joints that :func:`simulate_missed` drops at random by default: every joint but
-#: the spine and the four trunk joints, so that people stay acceptable.
-LIMB_END_JOINTS: tuple[int, ...] = tuple(
-    j for j in range(NUM_JOINTS) if j not in (*SPINE_JOINTS, *TRUNK_JOINTS)
-)
-
-
-def simulate_missed(
-    available: np.ndarray,
-    mode: str = "random",
-    *,
-    n_missed: int = 3,
-    visible: np.ndarray | None = None,
-    joints: tuple[int, ...] = LIMB_END_JOINTS,
-    seed: int = 0,
-) -> np.ndarray:
-    """Simulate missed detections.
-
-    Args:
-        available: (N, J) bool, joints present before the simulation.
-        mode: ``"random"``: each person loses ``n_missed`` joints drawn
-            uniformly from ``joints`` (fewer if fewer are available);
-            ``"occlusion"``: the joints that are not ``visible`` are lost.
-        n_missed: joints dropped per person in ``"random"`` mode.
-        visible: (N, J) bool, required for ``"occlusion"``.
-        joints: the joints that may be dropped in ``"random"`` mode.
-        seed: random seed.
-
-    Returns:
-        (N, J) bool, the joints still detected.
-    """
-    av = np.asarray(available, bool)
-    if av.ndim != 2 or av.shape[1] != NUM_JOINTS:
-        raise ShapeError(f"available has {describe_array(av)}, expected (N, {NUM_JOINTS}) bool")
-    if mode == "occlusion":
-        if visible is None or np.asarray(visible).shape != av.shape:
-            raise ShapeError(f"mode='occlusion' needs visible of shape {av.shape}")
-        return av & np.asarray(visible, bool)
-    if mode != "random":
-        raise ValueRangeError(f"mode must be 'random' or 'occlusion', got {mode!r}")
-    rng = np.random.default_rng(seed)
-    pool = np.asarray(joints, np.int64)
-    # a random priority per (person, candidate); unavailable candidates go last
-    key = rng.random((av.shape[0], pool.size)) + ~av[:, pool] * 2.0
-    order = np.argsort(key, axis=1)[:, : int(n_missed)]
-    chosen = pool[order]
-    ok = np.take_along_axis(av[:, pool], order, axis=1)
-    out = av.copy()
-    rows = np.repeat(np.arange(av.shape[0]), order.shape[1]).reshape(order.shape)
-    out[rows[ok], chosen[ok]] = False
-    return out
-
-
-def plot_pose_3d(
-    ax,
-    joints: np.ndarray,
-    *,
-    mask: np.ndarray | None = None,
-    colour: str | None = None,
-    label: str | None = None,
-    marker: str = "o",
-    lw: float = 1.5,
-    limbs: bool = True,
-    equal: bool = False,
-) -> None:
-    """Draw one skeleton on a matplotlib 3D axis (camera frame, y down drawn as up).
-
-    Axes: x to the right, z (depth) into the picture, -y up, so that people
-    stand upright.
-
-    Args:
-        ax: a ``projection="3d"`` axis.
-        joints: (J, 3) metres, camera frame.
-        mask: (J,) bool, joints to draw (limbs need both ends); default all.
-        colour: one colour for everything; default the skeleton's limb colours.
-        label: legend label.
-        marker: joint marker.
-        lw: limb line width.
-        limbs: draw the limbs (else joints only).
-        equal: set equal axis scales (a cube around these joints).
-    """
-    p = np.asarray(joints, np.float64)
-    m = np.ones(NUM_JOINTS, bool) if mask is None else np.asarray(mask, bool)
-    X, Y, Z = p[:, 0], p[:, 2], -p[:, 1]
-    if limbs:
-        from rposelib.skeleton import LIMB_COLOURS
-
-        for li, (a, b) in enumerate(LIMBS):
-            if m[a] and m[b]:
-                c = colour if colour is not None else LIMB_COLOURS[li]
-                ax.plot([X[a], X[b]], [Y[a], Y[b]], [Z[a], Z[b]], color=c, lw=lw)
-    c = colour if colour is not None else "k"
-    ax.scatter(X[m], Y[m], Z[m], color=c, marker=marker, s=18, label=label, depthshade=False)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("z (m)")
-    ax.set_zlabel("-y (m)")
-    if equal:
-        lo, hi = p[m].min(0), p[m].max(0)
-        c = (lo + hi) / 2
-        h = max(float((hi - lo).max()) / 2, 0.05)
-        ax.set_xlim(c[0] - h, c[0] + h)
-        ax.set_ylim(c[2] - h, c[2] + h)
-        ax.set_zlim(-c[1] - h, -c[1] + h)
-        ax.set_box_aspect((1, 1, 1))
+def shipped_prior(preset: str = "itop") -> LimbPrior | None:
+    """The limb prior shipped in ``data/prior/<preset>_synth.npz`` (None if absent)."""
+    path = DATA_DIR / "prior" / f"{preset}_synth.npz"
+    return LimbPrior.load(path) if path.is_file() else None

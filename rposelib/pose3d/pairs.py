@@ -16,15 +16,18 @@ with pixel noise, occluded joints dropped, a few random drop-outs: a stand-in
 for a detector) and :class:`DetectorSource` (wraps a 2D detector such as
 ``rposelib.pose2d.detector.Detector``).
 
-Lifting uses :func:`rposelib.lifting.lift_people` with ``lift_options``
-(keyword arguments of :func:`rposelib.lifting.lift`). The default,
-:data:`DEFAULT_LIFT_OPTIONS`, adds one guard the paper does not have: a depth
+Lifting uses :func:`rposelib.pose3d.people.lift_people` with ``lift_options``
+(:class:`rposelib.pose3d.lifting.LiftOptions`; None = ``LiftOptions()``, the
+library's default, which adds one guard the paper does not have: a depth
 reading more than ``max_gap`` metres from the person's median depth is treated
-as a hole (the pixel saw the wall behind or another person in front), so the
-limb prior or the window search fills that joint instead. ``lift_options={}``
-is the paper's plain lifting. The options are part of every cache key and are
-recorded with the regressors trained on the pairs, so the pipeline lifts the
-way its regressor was trained.
+as a hole, so the limb prior or the window search fills that joint instead;
+``LiftOptions.plain()`` is the paper's plain lifting). The options are part of
+every cache key and are recorded with the regressors trained on the pairs, so
+the pipeline lifts the way its regressor was trained.
+
+:func:`make_source` picks a keypoint source (the shipped detector when there is
+one, else the noisy ground truth), :func:`source_for` rebuilds the one a
+regressor's record names.
 
 Each lifted person is matched to the ground truth of its frame with
 :func:`rposelib.metrics.match_people` (mean joint distance, gate 0.5 m), so a
@@ -35,10 +38,11 @@ ignored for training.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
@@ -46,8 +50,20 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-from rposelib.errors import DataFormatError, ShapeError, ValueRangeError, describe_array
+from rposelib.config import DATA_DIR
+from rposelib.errors import (
+    ConfigError,
+    DataFormatError,
+    ShapeError,
+    ValueRangeError,
+    describe_array,
+)
 from rposelib.frames import Frame
+from rposelib.metrics import match_people
+from rposelib.pose2d.detector import Detector
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.people import lift_people
+from rposelib.pose3d.prior import LimbPrior
 from rposelib.skeleton import NUM_JOINTS, SPINE_JOINTS
 
 __all__ = [
@@ -58,39 +74,17 @@ __all__ = [
     "build_lifted_set",
     "frames_fingerprint",
     "cached_lifted_set",
-    "synth_lifted_sets",
-    "synth_chunks",
     "prior_fingerprint",
     "code_fingerprint",
     "fit_prior_from_frames",
     "PAIRS_VERSION",
-    "DEFAULT_LIFT_OPTIONS",
-    "lift_options_or_default",
+    "make_source",
+    "source_for",
+    "find_detector",
 ]
 
 #: Bumped when the pair layout or the matching changes (invalidates caches).
 PAIRS_VERSION = 1
-
-#: How training pairs are lifted unless told otherwise (see the module docstring):
-#: readings farther than ``max_gap`` metres from the person's median depth are holes.
-#: Measured on Panoptic-style frames (MPM detections, R-Pose): see ``data/README.md``.
-DEFAULT_LIFT_OPTIONS: dict[str, Any] = {"max_gap": 0.5}
-
-
-def lift_options_or_default(lift_options: dict[str, Any] | None) -> dict[str, Any]:
-    """``lift_options`` as a new dict, or :data:`DEFAULT_LIFT_OPTIONS` for None.
-
-    Raises:
-        ConfigError: an option :func:`rposelib.lifting.lift` does not take.
-    """
-    from rposelib.errors import ConfigError
-
-    opts = dict(DEFAULT_LIFT_OPTIONS if lift_options is None else lift_options)
-    allowed = {"window", "max_window", "window_metres", "max_gap"}
-    bad = sorted(set(opts) - allowed)
-    if bad:
-        raise ConfigError(f"unknown lifting option(s) {bad}; expected some of {sorted(allowed)}")
-    return opts
 
 
 class KeypointSource(Protocol):
@@ -181,7 +175,6 @@ class DetectorSource:
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, batch_size: int = 16) -> DetectorSource:
         """Load ``rposelib.pose2d.detector.Detector`` from a checkpoint file."""
-        from rposelib.pose2d.detector import Detector
 
         path = Path(path)
         sha = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -357,31 +350,28 @@ def build_lifted_set(
     gate: float = 0.5,
     progress: bool = True,
     keypoints: Sequence[np.ndarray] | None = None,
-    lift_options: dict[str, Any] | None = None,
+    lift_options: LiftOptions | dict[str, Any] | None = None,
 ) -> LiftedSet:
     """Detect, lift and match every person of ``frames``.
 
     Args:
         frames: the frames (with ground truth).
         source: a keypoint source (see the module docstring).
-        prior: a fitted ``rposelib.prior.LimbPrior`` (used when ``mode == "prior"``).
+        prior: a fitted ``rposelib.pose3d.prior.LimbPrior`` (used when ``mode == "prior"``).
         mode: ``"prior"`` (missed joints from the limb prior) or ``"dummy"`` (R-Pose⁻).
         gate: matching gate, metres.
         progress: show a tqdm bar.
         keypoints: the source's output for ``frames`` if already computed (then the
             source is not called; it still names the set).
-        lift_options: keyword arguments of :func:`rposelib.lifting.lift`
-            (None = :data:`DEFAULT_LIFT_OPTIONS`, ``{}`` = the paper's plain lifting).
+        lift_options: how to lift (:class:`rposelib.pose3d.lifting.LiftOptions`;
+            None = ``LiftOptions()``, a dict = a record, see ``LiftOptions.from_record``).
 
     Returns:
         The :class:`LiftedSet`.
     """
-    from rposelib.lifting import lift_people
-    from rposelib.metrics import match_people
-
     if mode not in ("prior", "dummy"):
         raise ValueRangeError(f"lifting mode must be 'prior' or 'dummy', got {mode!r}")
-    opts = lift_options_or_default(lift_options)
+    opts = LiftOptions.coerce(lift_options).as_kwargs()
     if keypoints is None:
         keypoints = source(frames)
     if len(keypoints) != len(frames):
@@ -481,7 +471,6 @@ def prior_fingerprint(prior: Any) -> str:
     For a dataclass (``LimbPrior``) only its fields count, so caches survive changes to
     private derived attributes; otherwise every numeric attribute.
     """
-    import dataclasses
 
     if prior is None:
         return "none"
@@ -518,7 +507,7 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
-def _key(parts: dict[str, Any]) -> str:
+def cache_key(parts: dict[str, Any]) -> str:
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
 
@@ -531,7 +520,7 @@ def cached_lifted_set(
 ) -> tuple[LiftedSet, Path]:
     """Load ``<cache_dir>/<label>-<hash(key_parts)>.npz`` or build and save it."""
     parts = {"version": PAIRS_VERSION, "code": code_fingerprint(), **key_parts}
-    path = Path(cache_dir) / f"{label}-{_key(parts)}.npz"
+    path = Path(cache_dir) / f"{label}-{cache_key(parts)}.npz"
     if path.is_file():
         return LiftedSet.load(path), path
     ls = build()
@@ -541,98 +530,56 @@ def cached_lifted_set(
 
 
 def fit_prior_from_frames(frames: Sequence[Frame]) -> Any:
-    """Fit ``rposelib.prior.LimbPrior`` on the ground-truth poses of ``frames``."""
-    from rposelib.prior import LimbPrior
-
+    """Fit a :class:`rposelib.pose3d.prior.LimbPrior` on the ground-truth poses of ``frames``."""
     poses = np.concatenate([f.joints3d() for f in frames])
     valid = np.concatenate([f.valid() for f in frames])
     return LimbPrior.fit(poses, valid)
 
 
-def synth_chunks(preset: str, n_frames: int, seed: int, chunk: int = 250) -> Iterator[list[Frame]]:
-    """The synthetic frames of a pair stream, chunk by chunk.
-
-    Chunk ``k`` is ``rposelib.synth.generate(preset, n, seed + 7919 * k)`` with ``n`` up to
-    ``chunk``; :func:`synth_lifted_sets` and the benchmarks read the same streams.
-    """
-    from rposelib import synth
-
-    for k in range((n_frames + chunk - 1) // chunk):
-        yield synth.generate(preset, min(chunk, n_frames - k * chunk), seed + 7919 * k)
+#: Default location of the pretrained MPM detector (issue 3b); used when it exists.
+DEFAULT_DETECTOR_GLOB = "pose2d/mpm*.pt"
 
 
-def synth_lifted_sets(
-    preset: str,
-    n_frames: int,
-    seed: int,
-    source: KeypointSource,
-    prior: Any,
-    modes: Sequence[str] = ("prior", "dummy"),
-    cache_dir: str | os.PathLike | None = None,
-    chunk: int = 250,
-    progress: bool = True,
-    lift_options: dict[str, Any] | None = None,
-) -> dict[str, LiftedSet]:
-    """Generate synthetic frames chunk by chunk, detect once, lift in every mode, cache.
+def find_detector(data_dir: str | os.PathLike | None = None) -> Path | None:
+    """The shipped 2D detector checkpoint (``data/pose2d/mpm*.pt``), or None."""
 
-    Frames of chunk ``k`` come from ``rposelib.synth.generate(preset, n, seed + 7919 * k)``
-    and are dropped once lifted, so memory stays bounded. Each mode's set is cached as
-    ``<cache_dir>/<preset>-<mode>-<n_frames>-<hash>.npz``; the hash covers the code
-    (:func:`code_fingerprint`), the preset,
-    frame count, seed, chunk size, the source's config, the prior, the lifting options
-    (``lift_options``, see :func:`build_lifted_set`) and the mode.
+    hits = sorted(Path(data_dir or DATA_DIR).glob(DEFAULT_DETECTOR_GLOB))
+    return hits[0] if hits else None
 
-    Returns:
-        mode -> :class:`LiftedSet`.
+
+def make_source(kind: str = "auto", detector: str | os.PathLike | None = None, seed: int = 0):
+    """A keypoint source for :mod:`rposelib.pose3d.pairs`.
+
+    Args:
+        kind: ``"detector"`` (the pretrained 2D CNN), ``"gt"`` (noisy ground truth,
+            :class:`rposelib.pose3d.pairs.NoisyGroundTruth2D`) or ``"auto"`` (the detector when
+            its checkpoint exists, else noisy ground truth).
+        detector: checkpoint path (default :func:`find_detector`).
+        seed: seed of the noisy ground-truth source.
     """
 
-    opts = lift_options_or_default(lift_options)
-    base = {
-        "code": code_fingerprint(),
-        "synth": preset,
-        "n_frames": n_frames,
-        "seed": seed,
-        "chunk": chunk,
-        "source": source.config(),
-        "prior": prior_fingerprint(prior),
-        "lift_options": opts,
-    }
-    paths = {
-        m: (
-            None
-            if cache_dir is None
-            else Path(cache_dir)
-            / f"{preset}-{m}-{n_frames}-{_key({'version': PAIRS_VERSION, **base, 'mode': m})}.npz"
+    if kind not in ("auto", "detector", "gt"):
+        raise ConfigError(f"unknown keypoint source {kind!r}; expected auto, detector or gt")
+    path = Path(detector) if detector else find_detector()
+    if kind == "gt" or (kind == "auto" and path is None):
+        return NoisyGroundTruth2D(seed=seed)
+    if path is None or not path.is_file():
+        raise ConfigError(
+            f"no 2D detector checkpoint found (looked for {detector or DEFAULT_DETECTOR_GLOB} "
+            "under data/); train one with `rpose train2d` or use --keypoints gt"
         )
-        for m in modes
-    }
-    out: dict[str, LiftedSet] = {}
-    for m, p in paths.items():
-        if p is not None and p.is_file():
-            out[m] = LiftedSet.load(p)
-    todo = [m for m in modes if m not in out]
-    if not todo:
-        return out
-    parts: dict[str, list[LiftedSet]] = {m: [] for m in todo}
-    n_chunks = (n_frames + chunk - 1) // chunk
-    chunks = tqdm(
-        synth_chunks(preset, n_frames, seed, chunk),
-        total=n_chunks,
-        desc=f"{preset} pairs {'+'.join(todo)}",
-        disable=not progress,
-    )
-    for frames in chunks:
-        kps = source(frames)
-        for m in todo:
-            parts[m].append(
-                build_lifted_set(
-                    frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
-                )
-            )
-    for m in todo:
-        ls = LiftedSet.concatenate(parts[m])
-        ls.info["key"] = {"version": PAIRS_VERSION, **base, "mode": m}
-        if paths[m] is not None:
-            ls.save(paths[m])
-        out[m] = ls
-    return out
+    return DetectorSource.from_checkpoint(path)
+
+
+def source_for(trained_on: dict[str, Any] | None, seed: int = 0):
+    """The keypoint source a regressor was trained with (its checkpoint's ``trained_on``).
+
+    ``noisy_gt2d`` gives :class:`rposelib.pose3d.pairs.NoisyGroundTruth2D`; any other name the
+    detector checkpoint ``data/pose2d/<name>.pt`` (or the default detector).
+    """
+
+    name = (trained_on or {}).get("source", "noisy_gt2d")
+    if name == "noisy_gt2d":
+        return make_source("gt", seed=seed)
+    path = DATA_DIR / "pose2d" / f"{name}.pt"
+    return make_source("detector", path if path.is_file() else None, seed=seed)

@@ -2,14 +2,14 @@
 
 A detected joint whose pixel lands just off the body reads the wall behind the
 person or another person in front: a depth error of metres that the residual
-regressor cannot undo. ``rposelib.lifting.lift(max_gap=...)`` treats a reading
+regressor cannot undo. ``rposelib.pose3d.lifting.lift(max_gap=...)`` treats a reading
 more than ``max_gap`` metres from the person's median depth as a hole, so the
 window search or the limb prior fills that joint instead. The paper has no such
-guard; ``rposelib.pairs.DEFAULT_LIFT_OPTIONS`` turns it on.
+guard; ``rposelib.pose3d.lifting.LiftOptions()`` (the default) turns it on.
 
 For each ``max_gap`` (``none`` = the paper's plain lifting) this script lifts the
 same detections of the synthetic train / val / test frames of
-``rposelib.train3d.prepare_synth_experiment`` (seeds 11 / 12 / 13 + 7919·k), trains
+``rposelib.pose3d.train.prepare_synth_experiment`` (seeds 11 / 12 / 13 + 7919·k), trains
 the R-Pose regressor in the compact setting and prints the test AP@10cm per body
 part. The 2D detections are made once and kept in ``--cache`` (keyed by the
 detector file's sha256 and the frame counts).
@@ -31,17 +31,15 @@ import numpy as np
 import torch
 
 from rposelib.config import BUILD_DIR
+from rposelib.experiments.synthetic import SPLIT_SEEDS, synth_chunks
 from rposelib.metrics import tables_to_markdown
-from rposelib.pairs import LiftedSet, build_lifted_set, synth_chunks
-from rposelib.train3d import (
+from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, find_detector, make_source
+from rposelib.pose3d.prior import shipped_prior
+from rposelib.pose3d.train import (
     COMPACT,
-    SPLIT_SEEDS,
     PairData,
     evaluate_lifted_set,
-    find_detector,
-    make_source,
     predict_lifted_set,
-    shipped_prior,
     train_regressor,
     with_overrides,
 )

@@ -1,40 +1,57 @@
 """The ``rpose`` command.
 
-Each sub-command lives beside the code it drives: a module listed in
-:data:`COMMAND_MODULES` defines ``register(subparsers)``, which adds its
-sub-command(s) with ``set_defaults(func=...)``; ``func(args)`` returns the exit
-status.
+One module per sub-command, each with ``register(subparsers)``: it adds its
+parser with ``set_defaults(func=...)``, and ``func(args)`` parses nothing more,
+calls library functions and returns the exit status. A library error
+(:class:`rposelib.errors.RposeError`) is printed as one line, not a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Sequence
 
+from rposelib.cli import (
+    bench,
+    evaluate,
+    generate,
+    inspect,
+    notebooks,
+    prior,
+    publish2d,
+    reproduce,
+    ship_regressors,
+    train2d,
+    train3d,
+)
 from rposelib.errors import RposeError
 
-#: Modules that contribute sub-commands, in the order ``rpose --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = (
-    "rposelib.synth.commands",  # generate
-    "rposelib.datasets.commands",  # inspect
-    "rposelib.pose2d.commands",  # train2d
-    "rposelib.regressor_commands",  # train3d, evaluate
-    "rposelib.reproduce",  # reproduce, notebooks
-    "rposelib.bench",  # bench
+#: Sub-command modules, in the order ``rpose --help`` lists them.
+COMMANDS = (
+    generate,
+    inspect,
+    train2d,
+    publish2d,
+    prior,
+    train3d,
+    evaluate,
+    ship_regressors,
+    reproduce,
+    notebooks,
+    bench,
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every available sub-command."""
+    """The argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
         prog="rpose",
         description="Residual Pose: depth-based multi-person 3D human pose estimation.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for module in COMMANDS:
+        module.register(sub)
     return parser
 
 

@@ -18,9 +18,11 @@ import time
 import numpy as np
 
 from rposelib import skeleton as sk
+from rposelib.benchmarks.baselines import lift_people_reference, lift_reference, recover_reference
 from rposelib.camera import ITOP_XTION
-from rposelib.lifting import lift, lift_people, lift_people_reference, lift_reference
-from rposelib.prior import LimbPrior, recover_reference
+from rposelib.pose3d.lifting import lift
+from rposelib.pose3d.people import lift_people
+from rposelib.pose3d.prior import LimbPrior
 
 CAM = ITOP_XTION
 J = sk.NUM_JOINTS

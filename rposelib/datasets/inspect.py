@@ -1,4 +1,4 @@
-"""``rpose inspect PATH``: summarise any dataset the readers understand.
+"""Summarise any dataset the readers understand (what ``rpose inspect PATH`` prints).
 
 Layouts recognised (first match wins):
 
@@ -18,74 +18,20 @@ evenly spaced frames, so inspecting the 40k-frame ITOP train split is quick.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rposelib.camera import PANOPTIC_KINECT2
+from rposelib.datasets.files import DEPTH_SUFFIXES, read_depth_file
+from rposelib.datasets.itop import ITOP_SPLITS, ITOP_VIEWS, ITOPDataset, itop_paths
+from rposelib.datasets.panoptic import PanopticKinectSequence, open_depthdata, read_depth_frame
+from rposelib.datasets.shards import load_frames
 from rposelib.errors import DataFormatError
 from rposelib.skeleton import NUM_JOINTS
 
-__all__ = ["register", "inspect_path", "format_summary"]
-
-
-def register(subparsers: Any) -> None:
-    """Add ``rpose inspect`` to the CLI."""
-    p = subparsers.add_parser(
-        "inspect",
-        help="summarise a dataset (ITOP, CMU Panoptic Kinect, single depth file, shards)",
-        description=(
-            "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
-            "Panoptic sequence folder, a depth file (.npy/.mat/.png/depthdata.dat) or a "
-            "synthetic shard folder."
-        ),
-    )
-    p.add_argument("path", help="file or folder")
-    p.add_argument(
-        "--camera",
-        choices=("itop", "panoptic"),
-        default=None,
-        help="camera preset for a single depth file (default: by image size)",
-    )
-    p.add_argument(
-        "--units",
-        choices=("mm", "m"),
-        default=None,
-        help="units of a single depth file (default: auto, integers = mm, small floats = m)",
-    )
-    p.add_argument(
-        "--nodes",
-        default=None,
-        help="Panoptic Kinect nodes, e.g. 1,2 (default: every KINECTNODE folder present)",
-    )
-    p.add_argument(
-        "--max-frames",
-        type=int,
-        default=50,
-        help="frames read for depth statistics (default 50)",
-    )
-    p.set_defaults(func=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    nodes = None
-    if args.nodes:
-        try:
-            nodes = tuple(int(v) for v in args.nodes.split(","))
-        except ValueError:
-            raise DataFormatError(
-                f"--nodes must be comma-separated integers, got {args.nodes!r}"
-            ) from None
-    summary = inspect_path(
-        args.path,
-        camera=args.camera,
-        units=args.units or "auto",
-        nodes=nodes,
-        max_frames=args.max_frames,
-    )
-    print(format_summary(summary))
-    return 0
+__all__ = ["inspect_path", "format_summary"]
 
 
 # -- summaries ---------------------------------------------------------------------------
@@ -144,7 +90,6 @@ def _frames_summary(frames: list, layout: str, source: str, total: int | None = 
 
 
 def _itop_pairs(path: Path) -> list[tuple[Path, Path]]:
-    from rposelib.datasets.itop import ITOP_SPLITS, ITOP_VIEWS, itop_paths
 
     if path.is_file():
         stem = path.name
@@ -169,7 +114,6 @@ def _itop_pairs(path: Path) -> list[tuple[Path, Path]]:
 
 
 def _inspect_itop(d: Path, l: Path, max_frames: int) -> dict:
-    from rposelib.datasets.itop import ITOPDataset
 
     ds = ITOPDataset(d, l)
     depths = [ds[int(i)].depth for i in _sample(len(ds), max_frames)]
@@ -189,7 +133,6 @@ def _inspect_itop(d: Path, l: Path, max_frames: int) -> dict:
 
 
 def _inspect_panoptic(path: Path, nodes, max_frames: int) -> dict:
-    from rposelib.datasets.panoptic import PanopticKinectSequence
 
     if nodes is None:
         ksd = path / "kinect_shared_depth"
@@ -210,8 +153,6 @@ def _inspect_panoptic(path: Path, nodes, max_frames: int) -> dict:
 
 
 def _inspect_dat(path: Path, max_frames: int) -> dict:
-    from rposelib.camera import PANOPTIC_KINECT2
-    from rposelib.datasets.panoptic import open_depthdata, read_depth_frame
 
     mm = open_depthdata(path)
     depths = [read_depth_frame(mm, int(i)) for i in _sample(mm.shape[0], max_frames)]
@@ -234,7 +175,6 @@ def inspect_path(
     max_frames: int = 50,
 ) -> dict[str, Any]:
     """Summary dict of the dataset at ``path`` (see the module docstring for layouts)."""
-    from rposelib.datasets.files import DEPTH_SUFFIXES, read_depth_file
 
     p = Path(path)
     if not p.exists():
@@ -271,8 +211,6 @@ def inspect_path(
 
 
 def _inspect_shards(p: Path, max_frames: int) -> dict:
-    from rposelib.datasets.shards import load_frames  # imported lazily (another module's)
-
     frames = list(load_frames(p))
     if not frames:
         raise DataFormatError(f"{p}: empty shard folder (no frames)")

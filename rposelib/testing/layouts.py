@@ -25,9 +25,12 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+import cv2
+import h5py
 import numpy as np
+import scipy.io
 
-from rposelib.camera import ITOP_XTION, Camera
+from rposelib.camera import ITOP_XTION, Camera, get_camera
 from rposelib.datasets.itop import camera_to_world, itop_paths
 from rposelib.datasets.panoptic import (
     COCO19_NAMES,
@@ -167,7 +170,6 @@ def example_frames(preset: str = "itop", n: int = 3, seed: int = 0) -> list[Fram
     importable, else :func:`simple_frames` with the preset's camera (one person
     for ITOP, three for Panoptic). Seeded either way.
     """
-    from rposelib.camera import get_camera
 
     try:
         from rposelib.synth import generate
@@ -210,7 +212,6 @@ def write_itop(
     Returns:
         (depth_map.h5 path, labels.h5 path).
     """
-    import h5py
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -529,7 +530,6 @@ def write_depth_npy(path: str | Path, depth: np.ndarray, units: str = "mm") -> P
 
 def write_depth_png(path: str | Path, depth: np.ndarray) -> Path:
     """Save (H, W) metres as a 16-bit PNG of millimetres."""
-    import cv2
 
     path = Path(path)
     mm = np.clip(np.rint(np.asarray(depth) * 1000.0), 0, 65535).astype(np.uint16)
@@ -540,7 +540,6 @@ def write_depth_png(path: str | Path, depth: np.ndarray) -> Path:
 
 def write_depth_mat(path: str | Path, depth: np.ndarray, key: str = "depth") -> Path:
     """Save (H, W) metres as a MATLAB ``.mat`` with one float variable ``key`` (metres)."""
-    import scipy.io
 
     path = Path(path)
     scipy.io.savemat(path, {key: np.asarray(depth, dtype=np.float64)})

@@ -19,14 +19,15 @@ import time
 
 import numpy as np
 
+from rposelib.frames import label_mask
 from rposelib.pose2d.grouping import group
-from rposelib.pose2d.targets import label_mask, make_targets, pad_people
+from rposelib.pose2d.targets import make_targets, pad_people
+from rposelib.synth import make_frame
 
 TARGET_MS = {"itop": 5.0, "panoptic": 20.0}
 
 
 def _frames(preset: str, n: int, people: int | None):
-    from rposelib.synth import make_frame
 
     out, i = [], 0
     while len(out) < n and i < 400:

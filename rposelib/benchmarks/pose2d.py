@@ -26,7 +26,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.synthetic import synth_frames
+from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.models import build_model, count_parameters
+from rposelib.pose2d.train import TrainConfig, evaluate_detector, prepare_samples, train
 
 PAPER = {  # Table 1 of the paper (GTX 1050, ITOP)
     "mpm": {"name": "MPM", "params": "304.9 K", "fps": 84, "f": 0.96},
@@ -62,14 +66,6 @@ def train_budget(
     that long (learning rate decayed over the time) and ``steps`` is ignored.
     Returns ``{"minutes", "steps", "itop", "panoptic"}``.
     """
-    from rposelib.pose2d.detector import Detector
-    from rposelib.pose2d.train import (
-        TrainConfig,
-        evaluate_detector,
-        prepare_samples,
-        synth_frames,
-        train,
-    )
 
     samples = []
     for k, preset in enumerate(("itop", "panoptic")):
@@ -102,9 +98,6 @@ def evaluate_pretrained(path: str | None = None, fresh: int = 200, seed: int = 7
         fresh: freshly generated synthetic test frames per preset.
         seed: their generator seed (disjoint from the training seeds 1000+).
     """
-    from rposelib.datasets.shards import load_tiny
-    from rposelib.pose2d.detector import Detector
-    from rposelib.pose2d.train import evaluate_detector, synth_frames
 
     det = Detector.from_checkpoint(path)
     lines = [

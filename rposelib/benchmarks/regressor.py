@@ -32,16 +32,21 @@ from pathlib import Path
 
 import torch
 
+from rposelib.datasets.shards import load_tiny
+from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, source_for
+from rposelib.pose3d.prior import shipped_prior
+from rposelib.pose3d.train import evaluate_lifted_set
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from rposelib.config import BUILD_DIR, DATA_DIR  # noqa: E402
-from rposelib.regressor import (  # noqa: E402
+from rposelib.config import BUILD_DIR, DATA_DIR
+from rposelib.pose3d.regressor import (  # noqa: E402
     build_regressor,
     count_parameters,
     fast_regressor,
     load_regressor,
 )
-from rposelib.skeleton import NUM_JOINTS  # noqa: E402
+from rposelib.skeleton import NUM_JOINTS
 
 warnings.filterwarnings("ignore", message=".*quantiz.*")
 warnings.filterwarnings("ignore", category=DeprecationWarning)
@@ -122,16 +127,12 @@ def _trained_model() -> tuple[Path | None, object, dict]:
 
 def _test_set(trained_on: dict, quick: bool):
     """The cached synthetic itop test set of the model's 2D source, else the tiny one."""
-    from rposelib.pairs import LiftedSet
 
     if not quick:
         for p in sorted(BUILD_DIR.glob("pairs/itop-prior-1000-*.npz"), key=os.path.getmtime)[::-1]:
             ls = LiftedSet.load(p)
             if ls.info.get("source") == trained_on.get("source"):
                 return ls, f"synthetic itop test (1000 frames, {p.name})"
-    from rposelib.datasets.shards import load_tiny
-    from rposelib.pairs import build_lifted_set
-    from rposelib.train3d import shipped_prior, source_for
 
     ls = build_lifted_set(
         load_tiny("itop_test"),
@@ -144,7 +145,6 @@ def _test_set(trained_on: dict, quick: bool):
 
 
 def accuracy_rows(quick: bool) -> tuple[str, list[tuple[str, float, float]]]:
-    from rposelib.train3d import evaluate_lifted_set
 
     path, model, trained_on = _trained_model()
     if model is None:

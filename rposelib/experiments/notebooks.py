@@ -1,20 +1,18 @@
-"""The main job: ``rpose reproduce`` and ``rpose notebooks``.
+"""Notebook execution: every notebook under ``notebooks/`` into a build folder.
 
-``rpose notebooks`` executes every notebook under ``notebooks/`` into
-``build/notebooks/`` (with outputs), in default mode or, with ``--smoke``,
-under the smoke switch.
-
-``rpose reproduce`` runs the study on the embedded synthetic data (see its
-``--help``) and writes ``build/report/``.
+:func:`execute_notebooks` runs them with outputs (``rpose notebooks``, and the
+last step of ``rpose reproduce``), in default mode or under the smoke switch.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 import time
 from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+from nbclient.exceptions import CellTimeoutError, DeadKernelError
 
 from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV
 from rposelib.errors import ConfigError
@@ -45,10 +43,6 @@ def execute_notebooks(
         ``(name, seconds, status)`` per notebook; status is ``"ok"``, ``"ok (second
         try: ...)"`` or the error.
     """
-    import nbformat
-    from nbclient import NotebookClient
-    from nbclient.exceptions import CellTimeoutError, DeadKernelError
-
     if timeout is None:
         timeout = 300 if smoke else 1800
     paths = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
@@ -101,39 +95,3 @@ def execute_notebooks(
 def _short_error(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines() or [""]
     return f"{type(exc).__name__}: {lines[-1][:200]}"
-
-
-def _notebooks_cmd(args: argparse.Namespace) -> int:
-    print(f"executing notebooks into {args.out} ({'smoke' if args.smoke else 'default'} mode)")
-    res = execute_notebooks(Path(args.out), smoke=args.smoke, only=args.only)
-    failed = [r for r in res if not r[2].startswith("ok")]
-    return 1 if failed else 0
-
-
-def _reproduce_cmd(args: argparse.Namespace) -> int:
-    from rposelib.study import run_study
-
-    return run_study(args)
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("notebooks", help="execute the notebooks into build/notebooks")
-    p.add_argument("--out", default=str(BUILD_DIR / "notebooks"), help="output folder")
-    p.add_argument("--smoke", action="store_true", help="run under the smoke switch")
-    p.add_argument("--only", nargs="*", help="notebook name prefixes, e.g. 00 03")
-    p.set_defaults(func=_notebooks_cmd)
-
-    r = sub.add_parser(
-        "reproduce",
-        help="the main job: data, 2D detector, lifting, regressors, Table 1/2 analogues, report",
-    )
-    from rposelib.study import add_study_arguments
-
-    add_study_arguments(r)
-    r.set_defaults(func=_reproduce_cmd)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    from rposelib.cli import main
-
-    sys.exit(main(["reproduce", *sys.argv[1:]]))

@@ -1,0 +1,49 @@
+"""Speed and accuracy benchmarks that print tables (``rpose bench``).
+
+Each module here exposes ``run(quick: bool = False) -> str`` (its table as
+Markdown text) and helpers that the study and the notebooks reuse (for example
+:func:`rposelib.benchmarks.pipeline.cost_per_people`). They live inside the
+package, not in a folder beside it, so that ``rpose bench`` works from an
+installed wheel as from a checkout, and the study imports them like any other
+module instead of loading files by path.
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+from rposelib.benchmarks import (
+    grouping,
+    lifting,
+    lifting_guard,
+    pipeline,
+    pose2d,
+    regressor,
+    synth,
+)
+from rposelib.errors import ConfigError
+
+#: Benchmark name -> module, in the order ``rpose bench`` runs them.
+BENCHMARKS: dict[str, ModuleType] = {
+    "grouping": grouping,
+    "lifting": lifting,
+    "lifting_guard": lifting_guard,
+    "pipeline": pipeline,
+    "pose2d": pose2d,
+    "regressor": regressor,
+    "synth": synth,
+}
+
+__all__ = ["BENCHMARKS", "load_benchmark", "run_benchmark"]
+
+
+def load_benchmark(name: str) -> ModuleType:
+    """The benchmark module called ``name`` (one of :data:`BENCHMARKS`)."""
+    if name not in BENCHMARKS:
+        raise ConfigError(f"unknown benchmark {name!r}; expected one of {sorted(BENCHMARKS)}")
+    return BENCHMARKS[name]
+
+
+def run_benchmark(name: str, quick: bool = False) -> str:
+    """Run one benchmark's ``run(quick)`` and return its table as text."""
+    return str(load_benchmark(name).run(quick=quick))

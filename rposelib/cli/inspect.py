@@ -1,0 +1,70 @@
+"""``rpose inspect PATH``: summarise any dataset the readers understand.
+
+The work is :func:`rposelib.datasets.inspect.inspect_path`; see its module for the layouts.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from rposelib.datasets.inspect import format_summary, inspect_path
+from rposelib.errors import DataFormatError
+
+
+def register(subparsers: Any) -> None:
+    """Add ``rpose inspect`` to the CLI."""
+    p = subparsers.add_parser(
+        "inspect",
+        help="summarise a dataset (ITOP, CMU Panoptic Kinect, single depth file, shards)",
+        description=(
+            "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
+            "Panoptic sequence folder, a depth file (.npy/.mat/.png/depthdata.dat) or a "
+            "synthetic shard folder."
+        ),
+    )
+    p.add_argument("path", help="file or folder")
+    p.add_argument(
+        "--camera",
+        choices=("itop", "panoptic"),
+        default=None,
+        help="camera preset for a single depth file (default: by image size)",
+    )
+    p.add_argument(
+        "--units",
+        choices=("mm", "m"),
+        default=None,
+        help="units of a single depth file (default: auto, integers = mm, small floats = m)",
+    )
+    p.add_argument(
+        "--nodes",
+        default=None,
+        help="Panoptic Kinect nodes, e.g. 1,2 (default: every KINECTNODE folder present)",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=50,
+        help="frames read for depth statistics (default 50)",
+    )
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    nodes = None
+    if args.nodes:
+        try:
+            nodes = tuple(int(v) for v in args.nodes.split(","))
+        except ValueError:
+            raise DataFormatError(
+                f"--nodes must be comma-separated integers, got {args.nodes!r}"
+            ) from None
+    summary = inspect_path(
+        args.path,
+        camera=args.camera,
+        units=args.units or "auto",
+        nodes=nodes,
+        max_frames=args.max_frames,
+    )
+    print(format_summary(summary))
+    return 0

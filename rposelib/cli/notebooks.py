@@ -1,0 +1,25 @@
+"""``rpose notebooks``: execute the notebooks into ``build/notebooks/`` (with outputs)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rposelib.config import BUILD_DIR
+from rposelib.experiments.notebooks import execute_notebooks
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    print(f"executing notebooks into {args.out} ({'smoke' if args.smoke else 'default'} mode)")
+    res = execute_notebooks(Path(args.out), smoke=args.smoke, only=args.only)
+    failed = [r for r in res if not r[2].startswith("ok")]
+    return 1 if failed else 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose notebooks``."""
+    p = sub.add_parser("notebooks", help="execute the notebooks into build/notebooks")
+    p.add_argument("--out", default=str(BUILD_DIR / "notebooks"), help="output folder")
+    p.add_argument("--smoke", action="store_true", help="run under the smoke switch")
+    p.add_argument("--only", nargs="*", help="notebook name prefixes, e.g. 00 03")
+    p.set_defaults(func=_cmd)

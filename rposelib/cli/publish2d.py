@@ -1,0 +1,38 @@
+"""``rpose publish2d``: the model-only copy of a trained 2D CNN, grouping tuned on fresh frames.
+
+The command behind every ``data/pose2d/mpm_synth.pt``::
+
+    rpose publish2d build/pose2d/stage9b.pt data/pose2d/mpm_synth.pt --tune-frames 25 --tune-seed 99
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rposelib.experiments.detectors import publish_detector
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    res = publish_detector(
+        args.src, args.dst, tune_frames=args.tune_frames, tune_seed=args.tune_seed
+    )
+    print(
+        f"wrote {args.dst}: grouping {res['grouping']}, flip test {res['flip_test']}, "
+        f"tuning-frame F {res['val_f']}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose publish2d``."""
+    p = sub.add_parser("publish2d", help="publish a trained 2D CNN (model only, tuned grouping)")
+    p.add_argument("src", help="checkpoint written by rpose train2d")
+    p.add_argument("dst", help="the published copy to write")
+    p.add_argument(
+        "--tune-frames",
+        type=int,
+        default=0,
+        help="fresh synthetic frames per preset (0 = no tuning)",
+    )
+    p.add_argument("--tune-seed", type=int, default=99, help="their seed (off the test seeds)")
+    p.set_defaults(func=_cmd)

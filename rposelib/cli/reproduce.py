@@ -1,0 +1,51 @@
+"""``rpose reproduce``: the main job (every stage of the paper on the embedded data, a report).
+
+The work is :func:`rposelib.experiments.study.run_study`; see its module for the stages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from rposelib.config import BUILD_DIR
+from rposelib.experiments.study import SETTINGS, StudyOptions, run_study
+
+
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default=str(BUILD_DIR), help="build folder (report in OUT/report)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every stage")
+    p.add_argument("--smoke", action="store_true", help="tiny work (as the test command)")
+    p.add_argument("--paper", action="store_true", help="the paper's training settings (GPU)")
+    p.add_argument("--settings", nargs="*", default=list(SETTINGS), choices=SETTINGS)
+    p.add_argument("--detector", default=None, help="2D detector checkpoint (default: shipped)")
+    p.add_argument("--train2d", action="store_true", help="train a fresh MPM first")
+    p.add_argument("--train2d-minutes", type=float, default=30.0, help="its time budget")
+    p.add_argument("--itop", default=None, help="folder with the ITOP side-view .h5 files")
+    p.add_argument(
+        "--panoptic", default=None, help="Panoptic sequence folders TRAIN[,TEST] (Kinect data)"
+    )
+    p.add_argument("--max-real-frames", type=int, default=None, help="limit real frames per split")
+    p.add_argument("--frames", type=int, nargs=3, default=None, metavar=("TRAIN", "VAL", "TEST"))
+    p.add_argument("--device", default="cpu", help="torch device (2D CNN and regressor training)")
+    p.add_argument("--no-notebooks", action="store_true", help="do not execute the notebooks")
+    p.add_argument(
+        "--full-notebooks",
+        action="store_true",
+        help="execute the notebooks in default mode (minutes each) instead of the smoke mode",
+    )
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    names = {f.name for f in dataclasses.fields(StudyOptions)}
+    return run_study(StudyOptions(**{k: v for k, v in vars(args).items() if k in names}))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose reproduce``."""
+    r = sub.add_parser(
+        "reproduce",
+        help="the main job: data, 2D detector, lifting, regressors, Table 1/2 analogues, report",
+    )
+    _add_arguments(r)
+    r.set_defaults(func=_cmd)

@@ -1,0 +1,153 @@
+"""``rpose train3d``: train the 3D regressors (R-Pose, R-Pose*, R-Pose⁻, C-Reg) on synthetic pairs.
+
+``rpose train3d --variant rpose|rpose_conf|rpose_noprior|creg|all`` generates the
+synthetic training frames, runs the 2D keypoint source on them (the pretrained
+detector when ``data/pose2d/mpm*.pt`` exists, else noisy ground truth;
+``--keypoints``), lifts them with and without the limb prior (readings farther
+than ``--max-gap`` metres from the person's depth count as holes; ``--max-gap off``
+is the paper's plain lifting), caches the pairs in ``build/pairs/`` and trains the
+variants (compact CPU setting by default, ``--paper`` for the paper's).
+Checkpoints go to ``build/regressor/<setting>-<variant>.pt`` beside the fitted
+``prior.npz``. The work is :func:`rposelib.experiments.regressors.train_synthetic_regressors`.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rposelib.config import BUILD_DIR
+from rposelib.experiments.regressors import DEFAULT_OUT, train_synthetic_regressors
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.regressor import VARIANTS
+
+__all__ = ["register", "add_data_arguments", "max_gap_arg"]
+
+
+def max_gap_arg(text: str) -> LiftOptions:
+    """``--max-gap``: metres > 0, or ``off`` (the paper's plain lifting), as LiftOptions."""
+    if text.strip().lower() in ("off", "none"):
+        return LiftOptions.plain()
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--max-gap takes metres > 0 or 'off', got {text!r}"
+        ) from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(
+            f"--max-gap must be > 0 metres, got {text!r}; pass --max-gap off for plain lifting"
+        )
+    return LiftOptions(max_gap=value)
+
+
+def add_data_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of the 2D source, preset, seed and pair cache (train3d and evaluate)."""
+    p.add_argument(
+        "--keypoints",
+        choices=("auto", "detector", "gt"),
+        default="auto",
+        help="2D source: pretrained detector, noisy ground truth, or auto (detector "
+        "if data/pose2d/mpm*.pt exists)",
+    )
+    p.add_argument("--detector", default=None, help="2D detector checkpoint")
+    p.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
+    p.add_argument("--seed", type=int, default=0, help="seed of data and training")
+    p.add_argument("--cache", default=str(BUILD_DIR / "pairs"), help="pair cache folder")
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    train_synthetic_regressors(
+        args.variant,
+        preset=args.preset,
+        seed=args.seed,
+        paper=args.paper,
+        overrides={
+            "width": args.width,
+            "num_blocks": args.blocks,
+            "epochs": args.epochs,
+            "lr_halve_every": args.lr_halve_every,
+            "batch_size": args.batch_size,
+            "dropout": args.dropout,
+            "lr": args.lr,
+            "loss_beta": args.loss_beta,
+            "mirror": args.mirror,
+        },
+        n_train=args.n_train,
+        n_val=args.n_val,
+        n_test=args.n_test,
+        keypoints=args.keypoints,
+        detector=args.detector,
+        lift_options=args.max_gap,
+        cache=args.cache,
+        out=args.out,
+        resume=not args.no_resume,
+        smoke=args.smoke,
+        device=args.device,
+        threads=args.threads,
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose train3d``."""
+    p = sub.add_parser(
+        "train3d",
+        help="train the 3D regressors (R-Pose, R-Pose*, R-Pose-, C-Reg)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--variant",
+        nargs="+",
+        default=["all"],
+        help=f"variants to train: {', '.join(VARIANTS)} or all (default)",
+    )
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's setting: width 2048, 200 epochs, lr halved every 20",
+    )
+    p.add_argument("--width", type=int, default=None)
+    p.add_argument("--blocks", type=int, default=None)
+    p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--lr", type=float, default=None)
+    p.add_argument("--lr-halve-every", type=int, default=None)
+    p.add_argument("--batch-size", type=int, default=None)
+    p.add_argument("--dropout", type=float, default=None)
+    p.add_argument(
+        "--loss-beta",
+        type=float,
+        default=None,
+        help="smooth-L1 switch point, standardised units (default 0.05)",
+    )
+    p.add_argument(
+        "--mirror",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="mirror augmentation: train on pairs and their mirror images (left and right "
+        "swapped, camera x negated); default: the setting's",
+    )
+    p.add_argument(
+        "--max-gap",
+        type=max_gap_arg,
+        default=None,
+        metavar="METRES|off",
+        help="lifting guard: depth readings farther than this from the person's median depth "
+        f"count as holes (default {LiftOptions().max_gap}; off = the paper's plain lifting)",
+    )
+    p.add_argument("--n-train", type=int, default=None, help="training frames (default 8000)")
+    p.add_argument("--n-val", type=int, default=500)
+    p.add_argument("--n-test", type=int, default=1000)
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="checkpoint folder")
+    p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
+    p.add_argument("--smoke", action="store_true", help="tiny data and epochs")
+    p.add_argument("--device", default="cpu", help="torch device to train on (cpu, cuda, mps)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (default 1: small MLP batches gain little from more, and "
+        "lose a lot on a busy machine; 0 = torch's default)",
+    )
+    add_data_arguments(p)
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,204 @@
+"""Training and publishing the 2D pose CNN on synthetic and shard frames.
+
+What ``rpose train2d`` and ``rpose publish2d`` do, as functions:
+:func:`train_detector` gathers training frames (shard folders, the embedded
+tiny sets, synthetic frames generated on the fly), prepares them and runs
+:func:`rposelib.pose2d.train.train`; :func:`publish_detector` writes the
+model-only copy that ``data/pose2d/`` ships, with grouping thresholds and the
+flip test tuned on fresh synthetic frames.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.config import torch_device
+from rposelib.datasets.shards import frames_from_spec
+from rposelib.errors import ConfigError
+from rposelib.experiments.synthetic import parse_synth_spec, synth_frames
+from rposelib.frames import Frame
+from rposelib.pose2d.detector import Detector, tune_grouping
+from rposelib.pose2d.train import (
+    Sample,
+    TrainConfig,
+    evaluate_detector,
+    load_samples,
+    prepare_samples,
+    save_samples,
+    train,
+)
+
+__all__ = ["synth_samples", "train_detector", "publish_detector"]
+
+
+def synth_samples(
+    spec: str, seed: int, input_scale: float, label: str, progress: bool = True
+) -> list[Sample]:
+    """Training samples of the synthetic frames of ``spec`` (e.g. ``"itop:2000,panoptic:1000"``).
+
+    Preset ``k`` of the spec draws its frames with seed ``seed + 7919 k``.
+    """
+    out = []
+    for k, (preset, n) in enumerate(parse_synth_spec(spec)):
+        out.extend(
+            prepare_samples(
+                synth_frames(preset, n, seed + 7919 * k, progress=progress), input_scale, label
+            )
+        )
+    return out
+
+
+def train_detector(
+    cfg: TrainConfig,
+    out: str | Path,
+    *,
+    data: Sequence[str] = (),
+    synth: str | None = None,
+    val: Sequence[str] = (),
+    val_synth: str | None = None,
+    init: str | Path | None = None,
+    resume: bool = False,
+    cache: str | Path | None = None,
+    device: str = "cpu",
+    progress: bool = True,
+    command: str = "",
+) -> tuple[Any, dict[str, Any]]:
+    """Train a 2D pose CNN and write its checkpoint to ``out`` (every epoch).
+
+    Args:
+        cfg: the training configuration (architecture, epochs, input scale, ...).
+        out: the checkpoint to write.
+        data: shard folders or names of the embedded tiny sets.
+        synth: synthetic training frames made on the fly, e.g. ``"itop:4000,panoptic:4000"``
+            (seeds from ``1000 + cfg.seed``, so they never repeat the validation frames).
+        val: validation shard folders or tiny sets.
+        val_synth: synthetic validation frames (seed ``1 + cfg.seed``).
+        init: a checkpoint to fine-tune from.
+        resume: continue from ``out``'s state file.
+        cache: an ``.npz`` of the prepared ``synth`` samples (made if missing).
+        device: torch device.
+        progress: tqdm bars.
+        command: the command line, recorded in the checkpoint.
+
+    Returns:
+        ``(model, history)`` of :func:`rposelib.pose2d.train.train`.
+    """
+    if not data and not synth:
+        raise ConfigError("train2d needs --data and/or --synth")
+    dev = torch_device(device)  # fail before any frame is made
+    t0 = time.perf_counter()
+    samples = []
+    for spec in data:
+        samples.extend(prepare_samples(frames_from_spec(spec), cfg.input_scale, cfg.label))
+    if synth:
+        if cache and Path(cache).is_file():
+            samples.extend(load_samples(cache))
+        else:
+            syn = synth_samples(synth, 1000 + cfg.seed, cfg.input_scale, cfg.label, progress)
+            if cache:
+                save_samples(cache, syn)
+            samples.extend(syn)
+    val_frames: dict[str, Iterable[Frame]] = {}
+    for spec in val:
+        val_frames[Path(spec).name or spec] = frames_from_spec(spec)
+    if val_synth:
+        for preset, n in parse_synth_spec(val_synth):
+            val_frames[preset] = list(synth_frames(preset, n, 1 + cfg.seed, progress=progress))
+    val_txt = ", ".join(f"{k}:{len(v)}" for k, v in val_frames.items()) or "none"
+    print(
+        f"train2d: {len(samples)} training frames, validation {val_txt} "
+        f"(prepared in {time.perf_counter() - t0:.0f} s)",
+        file=sys.stderr,
+    )
+    trained_on = {
+        "data": list(data),
+        "synth": synth,
+        "val": list(val),
+        "val_synth": val_synth,
+        "command": command,
+    }
+    result = train(
+        cfg,
+        samples,
+        val_frames,
+        out=out,
+        init=init,
+        resume=resume,
+        trained_on=trained_on,
+        progress=progress,
+        device=dev,
+    )
+    print(f"train2d: wrote {out} after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return result
+
+
+def publish_detector(
+    src: str | Path,
+    dst: str | Path,
+    tune_frames: int = 0,
+    tune_seed: int = 99,
+    notes: dict[str, Any] | None = None,
+    flip_options: Sequence[bool] = (False, True),
+) -> dict[str, Any]:
+    """Publish a trained pose2d checkpoint: model only, optionally tuned grouping thresholds.
+
+    Args:
+        src: a checkpoint written by :func:`train`.
+        dst: where to write the published copy (no optimiser state).
+        tune_frames: if > 0, that many fresh synthetic validation frames per preset
+            (seed ``tune_seed``) pick the grouping thresholds
+            (:func:`rposelib.pose2d.detector.tune_grouping`) and whether to use the
+            flip test (among ``flip_options``), by the mean of the per-preset F-scores.
+        tune_seed: generator seed of the tuning frames (keep it off the test seeds).
+        notes: merged into the checkpoint's ``trained_on``.
+        flip_options: flip-test settings tried when tuning.
+
+    Returns:
+        ``{"grouping", "flip_test", "val_f" (per preset), "tuning"}``.
+    """
+    ck = load_checkpoint(src, kind="pose2d")
+    det = Detector.from_checkpoint(src)
+    config = dict(ck["config"])
+    table: list[tuple[dict[str, Any], float]] = []
+    val_f: dict[str, float] = {}
+    prov = dict(ck.get("trained_on") or {})
+    if tune_frames > 0:
+        frames = {
+            p: list(synth_frames(p, tune_frames, tune_seed, False)) for p in ("itop", "panoptic")
+        }
+        best_mean = -1.0
+        for flip in flip_options:
+            det.flip_test = bool(flip)
+            params, tab = tune_grouping(det, [f for fs in frames.values() for f in fs])
+            det.params = params
+            fs = {p: evaluate_detector(det, fr).max_fscore for p, fr in frames.items()}
+            table += [(dict(p, flip_test=bool(flip)), f) for p, f in tab]
+            if float(np.mean(list(fs.values()))) > best_mean:
+                best_mean = float(np.mean(list(fs.values())))
+                config["grouping"] = params.to_dict()
+                config["flip_test"] = bool(flip)
+                val_f = fs
+        prov["grouping_tuned_on"] = {
+            "frames_per_preset": tune_frames,
+            "seed": tune_seed,
+            "val_f": val_f,
+        }
+    prov.update(notes or {})
+    extra = {k: v for k, v in (ck.get("extra") or {}).items() if k != "optimizer"}
+    extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
+    save_checkpoint(
+        dst, ck["model"], config, ck["state_dict"], trained_on=prov, extra=extra, kind="pose2d"
+    )
+    return {
+        "grouping": config["grouping"],
+        "flip_test": bool(config.get("flip_test", False)),
+        "val_f": val_f,
+        "tuning": table,
+    }

@@ -1,0 +1,313 @@
+"""Training, evaluating and shipping the regressors of Section III (Table 2).
+
+What ``rpose train3d``, ``rpose evaluate`` and ``rpose ship-regressors`` do,
+as functions:
+
+* :func:`train_synthetic_regressors` generates the synthetic training frames,
+  runs the 2D keypoint source on them (the pretrained detector when
+  ``data/pose2d/mpm*.pt`` exists, else noisy ground truth), lifts them with and
+  without the limb prior, caches the pairs and trains the variants (compact CPU
+  setting by default, the paper's with ``paper=True``); checkpoints go to
+  ``<out>/<setting>-<variant>.pt`` beside the fitted ``prior.npz``.
+* :func:`evaluate_regressors` prints the Table 2 analogue (AP@10cm and MPJPE per
+  body part, their means) for the lifted-only baseline and every variant found,
+  on the synthetic test stream, the embedded tiny test set, or ITOP files.
+* :func:`ship_regressors` writes slim float16 copies to ``data/regressor/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke, torch_device
+from rposelib.datasets.itop import ITOPDataset, itop_paths
+from rposelib.datasets.shards import load_tiny
+from rposelib.errors import ConfigError
+from rposelib.experiments.synthetic import SPLIT_SEEDS, prepare_synth_experiment, synth_lifted_sets
+from rposelib.metrics import tables_to_markdown
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.pairs import (
+    build_lifted_set,
+    cached_lifted_set,
+    frames_fingerprint,
+    make_source,
+    source_for,
+)
+from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import SHIPPED_DIR, VARIANT_LABELS, VARIANTS, load_variants
+from rposelib.pose3d.train import (
+    COMPACT,
+    PAPER,
+    strip_training_state,
+    train_variants,
+    variant_tables,
+    with_overrides,
+)
+
+__all__ = [
+    "DEFAULT_OUT",
+    "select_variants",
+    "lift_options_of",
+    "format_tables",
+    "train_synthetic_regressors",
+    "evaluate_regressors",
+    "ship_regressors",
+]
+
+#: Where ``rpose train3d`` writes its checkpoints by default.
+DEFAULT_OUT = BUILD_DIR / "regressor"
+
+
+def select_variants(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """Variant names, ``"all"`` (or none) = every variant of :data:`VARIANTS`."""
+    if not names or "all" in names:
+        return tuple(VARIANTS)
+    bad = [n for n in names if n not in VARIANTS]
+    if bad:
+        raise ConfigError(f"unknown variant(s) {bad}; expected {list(VARIANTS)} or all")
+    return tuple(dict.fromkeys(names))
+
+
+def lift_options_of(infos: dict[str, dict]) -> LiftOptions:
+    """The lifting options the loaded regressors were trained with (one set for all).
+
+    Checkpoints written before the options were recorded were trained on plain lifting.
+    """
+    found = {LiftOptions.from_record(i.get("lift_options")) for i in infos.values()}
+    if len(found) > 1:
+        raise ConfigError(
+            "the regressors were trained on pairs lifted with different options: "
+            + "; ".join(f"{v}: {i.get('lift_options') or {}}" for v, i in infos.items())
+        )
+    return next(iter(found)) if found else LiftOptions.plain()
+
+
+def format_tables(tables: dict, title: str) -> str:
+    """The Table 2 analogue as Markdown: AP@10cm and MPJPE per part of every row."""
+    return (
+        f"### Table 2 analogue ({title})\n\n"
+        + tables_to_markdown(tables, "ap")
+        + "\n"
+        + tables_to_markdown(tables, "mpjpe")
+    )
+
+
+def train_synthetic_regressors(
+    variants: tuple[str, ...] | list[str] = ("all",),
+    *,
+    preset: str = "itop",
+    seed: int = 0,
+    paper: bool = False,
+    overrides: dict[str, Any] | None = None,
+    n_train: int | None = None,
+    n_val: int = 500,
+    n_test: int = 1000,
+    keypoints: str = "auto",
+    detector: str | None = None,
+    lift_options: LiftOptions | None = None,
+    cache: str | Path = BUILD_DIR / "pairs",
+    out: str | Path = DEFAULT_OUT,
+    resume: bool = True,
+    smoke: bool = False,
+    device: str = "cpu",
+    threads: int | None = 1,
+) -> str:
+    """Train the regressor variants on synthetic pairs; returns the test tables as Markdown.
+
+    Args:
+        variants: names from :data:`VARIANTS`, or ``("all",)``.
+        preset: ``"itop"`` or ``"panoptic"``.
+        seed: seed of the data and of the training.
+        paper: the paper's setting (width 2048, 200 epochs) instead of the compact one.
+        overrides: :class:`rposelib.pose3d.train.TrainConfig` fields to change
+            (None values are ignored).
+        n_train, n_val, n_test: synthetic frames per split (``n_train`` None = 8000).
+        keypoints: 2D source, ``"auto"``, ``"detector"`` or ``"gt"``.
+        detector: a 2D detector checkpoint (default: the shipped one).
+        lift_options: how to lift (None = ``LiftOptions()``).
+        cache: pair cache folder.
+        out: checkpoint folder.
+        resume: continue from checkpoints already in ``out``.
+        smoke: tiny data and epochs (also when the smoke switch is on).
+        device: torch device to train on.
+        threads: torch threads (None or 0 = torch's default).
+    """
+    dev = torch_device(device)  # fail before any frame is made
+    if threads:
+        torch.set_num_threads(threads)
+    smoke = smoke or is_smoke()
+    base = with_overrides(PAPER if paper else COMPACT, seed=seed, **(overrides or {}))
+    if smoke:
+        base = with_overrides(
+            base,
+            epochs=min(base.epochs, 2),
+            width=min(base.width, 64),
+            lr_halve_every=1,
+            setting=f"{base.setting}-smoke",
+        )
+    n_train = n_train if n_train else (200 if smoke else 8000)
+    n_val = 50 if smoke else n_val
+    n_test = 50 if smoke else n_test
+    source = make_source(keypoints, detector, seed=seed)
+    print(
+        f"2D keypoints from: {source.name}; setting {base.setting}: width {base.width}, "
+        f"{base.num_blocks} blocks, {base.epochs} epochs, lr halved every "
+        f"{base.lr_halve_every}{', mirror augmentation' if base.mirror else ''}"
+    )
+    exp = prepare_synth_experiment(
+        preset, n_train, n_val, n_test, seed, source, cache, lift_options=lift_options
+    )
+    print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    exp.prior.save(out / "prior.npz")
+    res = train_variants(
+        exp,
+        select_variants(list(variants)),
+        base,
+        out,
+        resume=resume,
+        trained_on={"preset": preset, "seed": seed, "n_train_frames": n_train},
+        device=dev,
+    )
+    for v, (_, hist) in res.items():
+        h = hist[-1]
+        print(
+            f"{VARIANT_LABELS[v]:8s} epoch {int(h['epoch'])}: train loss {h['train_loss']:.4f}"
+            f", val MPJPE {h.get('val_mpjpe_cm', float('nan')):.2f} cm, val AP@10cm "
+            f"{h.get('val_ap10', float('nan')):.2f}"
+        )
+    tables = variant_tables({v: m for v, (m, _) in res.items()}, exp.test)
+    text = format_tables(
+        tables,
+        f"test: synthetic {preset}, {n_test} frames, seed {seed + SPLIT_SEEDS['test']}"
+        f", 2D source {source.name}",
+    )
+    print(text)
+    print(f"checkpoints in {out}")
+    return text
+
+
+def evaluate_regressors(
+    *,
+    checkpoints: str | Path | None = None,
+    setting: str = "compact",
+    preset: str = "itop",
+    seed: int = 0,
+    keypoints: str = "auto",
+    detector: str | None = None,
+    n_test: int = 1000,
+    tiny: bool = False,
+    itop: str | Path | None = None,
+    max_frames: int | None = None,
+    cache: str | Path = BUILD_DIR / "pairs",
+) -> str:
+    """The Table 2 analogue of every regressor found, as Markdown (also printed).
+
+    Args:
+        checkpoints: folder with ``<setting>-<variant>.pt`` [and ``prior.npz``]
+            (default ``build/regressor`` if it has them, else the shipped
+            ``data/regressor/<preset>_<variant>.pt``).
+        setting: checkpoint prefix (``compact``, ``paper``).
+        preset: ``"itop"`` or ``"panoptic"``.
+        seed: seed of the synthetic test stream (as in training).
+        keypoints, detector: the 2D source (``"auto"`` = the one the models were trained with).
+        n_test: synthetic test frames.
+        tiny: the embedded tiny test set instead.
+        itop: folder with the ITOP side-view test ``.h5`` files instead.
+        max_frames: limit of ITOP frames.
+        cache: pair cache folder.
+    """
+    if checkpoints:
+        folder = Path(checkpoints)
+    elif any(DEFAULT_OUT.glob(f"{setting}-*.pt")):
+        folder = DEFAULT_OUT
+    else:
+        folder, setting = SHIPPED_DIR, preset
+    models, infos = load_variants(folder, setting)
+    if not models:
+        models, infos = load_variants(folder, preset)
+    if not models:
+        raise ConfigError(
+            f"no {setting}-<variant>.pt / {preset}_<variant>.pt regressor checkpoints in "
+            f"{folder}; train them with `rpose train3d`"
+        )
+    prior_path = folder / "prior.npz"
+    if not prior_path.is_file():
+        prior_path = DATA_DIR / "prior" / f"{preset}_synth.npz"
+    prior = LimbPrior.load(prior_path)
+    if keypoints == "auto" and not detector:
+        # the 2D source the models were trained with
+        source = source_for(next(iter(infos.values())), seed=seed)
+    else:
+        source = make_source(keypoints, detector, seed=seed)
+    modes = tuple(sorted({VARIANTS[v]["lifting"] for v in models} | {"prior"}))
+    opts = lift_options_of(infos)  # lift as the regressors' training pairs were
+    if itop or tiny:
+        if itop:
+            ds = ITOPDataset(*itop_paths(itop, split="test", view="side"))
+            n = len(ds) if not max_frames else min(max_frames, len(ds))
+            frames = [ds[i] for i in range(n)]
+            title = f"ITOP side test ({n} frames) from {itop}"
+        else:
+            frames = load_tiny("itop_test" if preset == "itop" else "panoptic_test")
+            title = f"embedded tiny {preset}_test ({len(frames)} frames)"
+        key = {
+            "frames": frames_fingerprint(frames),
+            "source": source.config(),
+            "prior": str(prior_path),
+            "lift_options": opts.as_kwargs(),
+        }
+        sets = {
+            m: cached_lifted_set(
+                cache,
+                {**key, "mode": m},
+                lambda m=m: build_lifted_set(frames, source, prior, m, lift_options=opts),
+                label=f"eval-{m}",
+            )[0]
+            for m in modes
+        }
+    else:
+        n_test = 50 if is_smoke() else n_test
+        # the test stream of prepare_synth_experiment, lifted with the prior the
+        # models were trained with
+        sets = synth_lifted_sets(
+            preset,
+            n_test,
+            seed + SPLIT_SEEDS["test"],
+            source,
+            prior,
+            modes=modes,
+            cache_dir=cache,
+            lift_options=opts,
+        )
+        title = f"synthetic {preset} test, {n_test} frames, seed {seed + SPLIT_SEEDS['test']}"
+    tables = variant_tables(models, sets)
+    text = format_tables(
+        tables, f"{title}; 2D source {source.name}; lifting {opts.describe()}; models {folder}"
+    )
+    print(text)
+    return text
+
+
+def ship_regressors(
+    src: str | Path = DEFAULT_OUT,
+    dst: str | Path = SHIPPED_DIR,
+    setting: str = "compact",
+    preset: str = "itop",
+) -> list[Path]:
+    """Write slim float16 copies of ``src/<setting>-<v>.pt`` as ``dst/<preset>_<v>.pt``."""
+    src, dst = Path(src), Path(dst)
+    dst.mkdir(parents=True, exist_ok=True)
+    written = []
+    for v in VARIANTS:
+        p = src / f"{setting}-{v}.pt"
+        if p.is_file():
+            out = dst / f"{preset}_{v}.pt"
+            strip_training_state(p, out, half=True)
+            print(f"{p} -> {out} ({out.stat().st_size / 1e6:.2f} MB)")
+            written.append(out)
+    return written
