@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import torch
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_lifting_guard.py"
+from rposelib.benchmarks import lifting_guard as mod
 
 
 def test_bench_lifting_guard_smoke(tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location("bench_lifting_guard", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     before = torch.get_num_threads()
     try:
         argv = ["--preset", "itop", "--frames", "6", "3", "4", "--gaps", "none", "0.5",

@@ -15,10 +15,10 @@ import subprocess
 import pytest
 import torch
 from support.browser import find_chromium, render_html, screenshot_stats
+from support.frames import stick_frame as demo_frame
 
 from rposelib.config import BUILD_DIR, REPO_ROOT
 from rposelib.viz import export_html, fake_predictions, frame_figure
-from rposelib.viz.fake import demo_frame
 
 torch.set_num_threads(1)
 pytestmark = pytest.mark.browser

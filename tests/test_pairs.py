@@ -167,9 +167,11 @@ def test_lift_options_guard_a_reading_off_the_person(prior) -> None:
     kps = src(frames)
     for k in kps:
         k[0, 6, 0] -= 30.0  # the right hand's keypoint slips off the body onto the wall
-    plain = build_lifted_set(frames, src, prior, progress=False, keypoints=kps, lift_options={})
+    plain = build_lifted_set(
+        frames, src, prior, progress=False, keypoints=kps, lift_options=LiftOptions.plain()
+    )
     guarded = build_lifted_set(frames, src, prior, progress=False, keypoints=kps)
-    assert plain.info["lift_options"] == {}
+    assert plain.info["lift_options"] == LiftOptions.plain().as_kwargs()
     assert guarded.info["lift_options"] == LiftOptions().as_kwargs()
     assert LiftOptions().max_gap == 0.5
     body = np.median(plain.lifted[:, [0, 1, 8], 2], axis=1)  # head, neck, torso
@@ -185,9 +187,13 @@ def test_lift_options_guard_a_reading_off_the_person(prior) -> None:
 def test_synth_lifted_sets_cache_per_lift_options(tmp_path, prior) -> None:
     src = NoisyGroundTruth2D(seed=0)
     kw = dict(source=src, prior=prior, modes=("prior",), cache_dir=tmp_path, progress=False)
-    a = synth_lifted_sets("itop", 2, 5, lift_options={}, **kw)["prior"]
+    a = synth_lifted_sets("itop", 2, 5, lift_options=LiftOptions.plain(), **kw)["prior"]
     b = synth_lifted_sets("itop", 2, 5, **kw)["prior"]
     assert len(list(tmp_path.glob("itop-prior-2-*.npz"))) == 2
-    assert a.info["key"]["lift_options"] == {} and b.info["key"]["lift_options"] == {"max_gap": 0.5}
+    assert a.info["key"]["lift_options"]["max_gap"] is None
+    assert b.info["key"]["lift_options"] == LiftOptions().as_kwargs()
+    # a recorded dict is read as the keyword arguments given to lift(): {} is plain
+    c = synth_lifted_sets("itop", 2, 5, lift_options={}, **kw)["prior"]
+    np.testing.assert_array_equal(c.lifted, a.lifted)
     again = synth_lifted_sets("itop", 2, 5, **kw)["prior"]  # a load, not a rebuild
     np.testing.assert_array_equal(again.lifted, b.lifted)

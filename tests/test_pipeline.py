@@ -171,10 +171,13 @@ def test_evaluate_pipeline_scores_every_ground_truth_person(panoptic_frames, pri
 def test_from_pretrained_lifts_as_the_regressor_was_trained(itop_frames, tmp_path):
     path = tmp_path / "r.pt"
     save_regressor(path, _regressor("rpose", itop_frames), {"lift_options": {"max_gap": 0.7}})
-    assert Pipeline.from_pretrained("rpose", regressor=path).lift_options == {"max_gap": 0.7}
-    over = Pipeline.from_pretrained("rpose", regressor=path, lift_options={})
-    assert over.lift_options == {}
+    assert Pipeline.from_pretrained("rpose", regressor=path).lift_options == LiftOptions(
+        max_gap=0.7
+    )
+    over = Pipeline.from_pretrained("rpose", regressor=path, lift_options=LiftOptions.plain())
+    assert over.lift_options == LiftOptions.plain()
     old = tmp_path / "old.pt"  # written before the options were recorded: plain lifting
     save_regressor(old, _regressor("rpose", itop_frames), {"source": "x"})
-    assert Pipeline.from_pretrained("rpose", regressor=old).lift_options == {}
+    assert Pipeline.from_pretrained("rpose", regressor=old).lift_options == LiftOptions.plain()
+    # None means the one default everywhere: here, in the pairs and in rpose train3d
     assert Pipeline.from_pretrained("lifted").lift_options == LiftOptions()

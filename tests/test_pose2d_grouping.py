@@ -11,7 +11,6 @@ from rposelib.pose2d.grouping import (
     GroupingParams,
     find_peaks,
     group,
-    group_batch,
     match_limbs,
     score_limbs,
     steps_in_pixels,
@@ -93,8 +92,6 @@ def test_empty_maps_give_no_people():
     pafs = np.zeros((2 * NUM_LIMBS, 30, 40), np.float32)
     kp = group(heat, pafs, 8)
     assert kp.shape == (0, NUM_JOINTS, 3) and kp.dtype == np.float32
-    out = group_batch(heat[None].repeat(2, 0), pafs[None].repeat(2, 0), 8)
-    assert len(out) == 2 and all(o.shape == (0, NUM_JOINTS, 3) for o in out)
 
 
 def test_limb_without_field_is_not_connected():
@@ -143,8 +140,6 @@ def test_bad_inputs():
         group(np.zeros((NUM_JOINTS + 1, 10, 10)), np.zeros((2 * NUM_LIMBS, 9, 10)), 8)
     with pytest.raises(ValueRangeError):
         group(np.zeros((NUM_JOINTS + 1, 10, 10)), np.zeros((2 * NUM_LIMBS, 10, 10)), 0)
-    with pytest.raises(ShapeError, match="batched"):
-        group_batch(np.zeros((NUM_JOINTS + 1, 10, 10)), np.zeros((2 * NUM_LIMBS, 10, 10)), 8)
 
 
 def test_steps_in_pixels_match_keypoints():

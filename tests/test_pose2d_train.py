@@ -10,6 +10,7 @@ from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
 from rposelib.checkpoints import load_checkpoint
 from rposelib.cli import main
 from rposelib.errors import ConfigError
+from rposelib.experiments.detectors import publish_detector
 from rposelib.experiments.synthetic import parse_synth_spec
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.train import (
@@ -162,10 +163,10 @@ def test_stop_after_then_resume_equals_one_run(samples, tmp_path):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
-def test_finalize_checkpoint(samples, tmp_path):
+def test_publish_detector(samples, tmp_path):
     train(tiny_cfg(epochs=1), samples, None, out=tmp_path / "t.pt", progress=False, log=None)
-    res = finalize_checkpoint(tmp_path / "t.pt", tmp_path / "pub.pt", tune_frames=1,
-                              notes={"stage": "test"})  # fmt: skip
+    res = publish_detector(tmp_path / "t.pt", tmp_path / "pub.pt", tune_frames=1,
+                           notes={"stage": "test"})  # fmt: skip
     assert len(res["tuning"]) == 36 and set(res["val_f"]) == {"itop", "panoptic"}
     ck = load_checkpoint(tmp_path / "pub.pt", kind="pose2d")
     assert ck["trained_on"]["stage"] == "test" and "optimizer" not in ck["extra"]

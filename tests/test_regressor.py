@@ -15,11 +15,11 @@ from rposelib.pose3d.regressor import (
     RegressorConfig,
     build_regressor,
     count_parameters,
+    fast_regressor,
     fit_standardizer,
     fuse_batchnorm,
     load_regressor,
     parameter_summary,
-    quantize_int8,
     save_regressor,
 )
 from rposelib.skeleton import NUM_JOINTS
@@ -151,7 +151,7 @@ def test_fused_and_quantised_match(variant: str) -> None:
     ref = m.predict(lifted, conf)
     fused = fuse_batchnorm(m)
     np.testing.assert_allclose(fused.predict(lifted, conf), ref, atol=1e-5)
-    q = quantize_int8(m)
+    q = fast_regressor(m, int8=True)
     assert np.abs(q.predict(lifted, conf) - ref).max() < 0.05
 
 

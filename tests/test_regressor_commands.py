@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from rposelib.cli.train3d import _lift_options_of, _variants, register
+from rposelib.cli import evaluate, ship_regressors, train3d
+from rposelib.cli.train3d import max_gap_arg
 from rposelib.errors import ConfigError
+from rposelib.experiments.regressors import lift_options_of, select_variants
+from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import (
     build_regressor,
@@ -25,7 +28,9 @@ torch.set_num_threads(1)
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser()
-    register(p.add_subparsers(dest="command"))
+    sub = p.add_subparsers(dest="command")
+    for module in (train3d, evaluate, ship_regressors):
+        module.register(sub)
     return p
 
 
@@ -34,10 +39,10 @@ def test_parsers() -> None:
     assert a.variant == ["rpose", "creg"] and a.paper and a.epochs == 3 and callable(a.func)
     e = _parser().parse_args(["evaluate", "--tiny", "--keypoints", "gt"])
     assert e.tiny and e.keypoints == "gt" and e.setting == "compact"
-    assert _variants(["all"]) == ("rpose", "rpose_conf", "rpose_noprior", "creg")
-    assert _variants(["creg", "creg"]) == ("creg",)
+    assert select_variants(["all"]) == ("rpose", "rpose_conf", "rpose_noprior", "creg")
+    assert select_variants(["creg", "creg"]) == ("creg",)
     with pytest.raises(ConfigError, match="nope"):
-        _variants(["nope"])
+        select_variants(["nope"])
 
 
 def test_load_variants_and_ship(tmp_path) -> None:
@@ -74,15 +79,16 @@ def test_load_variants_and_ship(tmp_path) -> None:
 
 def test_max_gap_argument_and_recorded_lift_options() -> None:
     assert _parser().parse_args(["train3d"]).max_gap is None
-    assert _parser().parse_args(["train3d", "--max-gap", "0.7"]).max_gap == 0.7
-    assert lift_options_from_args(None) is None  # the library default
-    assert lift_options_from_args(0.0) == {}  # off: the paper's plain lifting
-    assert lift_options_from_args(0.7) == {"max_gap": 0.7}
-    with pytest.raises(ConfigError, match="-0.5"):
-        lift_options_from_args(-0.5)
+    assert _parser().parse_args(["train3d", "--max-gap", "0.7"]).max_gap == LiftOptions(max_gap=0.7)
+    assert max_gap_arg("off") == LiftOptions.plain()  # the paper's plain lifting
+    for bad in ("0", "-0.5", "x"):
+        with pytest.raises(argparse.ArgumentTypeError, match="--max-gap"):
+            max_gap_arg(bad)
     # evaluation lifts as the regressors were trained; old checkpoints recorded nothing
-    assert _lift_options_of({"rpose": {}, "creg": {"source": "x"}}) == {}
+    assert lift_options_of({"rpose": {}, "creg": {"source": "x"}}) == LiftOptions.plain()
     same = {"lift_options": {"max_gap": 0.5}}
-    assert _lift_options_of({"rpose": same, "creg": dict(same)}) == {"max_gap": 0.5}
+    assert lift_options_of({"rpose": same, "creg": dict(same)}) == LiftOptions()
+    full = {"lift_options": LiftOptions().as_kwargs()}
+    assert lift_options_of({"rpose": same, "creg": full}) == LiftOptions()
     with pytest.raises(ConfigError, match="different options"):
-        _lift_options_of({"rpose": same, "creg": {}})
+        lift_options_of({"rpose": same, "creg": {}})

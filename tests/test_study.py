@@ -66,7 +66,7 @@ def test_shipped_tables_need_the_same_lifting():
 
 def test_reproduce_on_real_layouts(tmp_path):
     """``--itop`` and ``--panoptic`` read the real datasets (here fixtures in their layouts)."""
-    from rposelib.datasets import fixtures
+    from rposelib.testing import layouts as fixtures
 
     itop = tmp_path / "itop"
     fixtures.write_itop(generate("itop", 12, seed=21), itop, "train", "side")

@@ -10,6 +10,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support.frames import stick_frame as demo_frame
 
 from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS, NUM_LIMBS
@@ -34,7 +35,6 @@ from rposelib.viz import (
     worst_cases,
 )
 from rposelib.viz.export import STATUS_ELEMENT_ID, inject_status_script
-from rposelib.viz.fake import demo_frame
 
 torch.set_num_threads(1)
 

@@ -12,6 +12,7 @@ import pytest
 import torch
 from matplotlib.collections import LineCollection
 from matplotlib.quiver import Quiver
+from support.frames import stick_frame as demo_frame
 
 from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.skeleton import JOINT_NAMES, LIMB_ARRAY, NUM_JOINTS, NUM_LIMBS, PERSON_COLOURS
@@ -23,7 +24,6 @@ from rposelib.viz import (
     plot_heatmaps,
     plot_pafs,
 )
-from rposelib.viz.fake import demo_frame
 from rposelib.viz.overlay import resize_maps
 
 torch.set_num_threads(1)

@@ -147,15 +147,13 @@ def synth_lifted_sets(
         "prior": prior_fingerprint(prior),
         "lift_options": opts,
     }
-    paths = {
-        m: (
-            None
-            if cache_dir is None
-            else Path(cache_dir)
-            / f"{preset}-{m}-{n_frames}-{cache_key({'version': PAIRS_VERSION, **base, 'mode': m})}.npz"
-        )
-        for m in modes
-    }
+    def cache_path(m: str) -> Path | None:
+        if cache_dir is None:
+            return None
+        key = cache_key({"version": PAIRS_VERSION, **base, "mode": m})
+        return Path(cache_dir) / f"{preset}-{m}-{n_frames}-{key}.npz"
+
+    paths = {m: cache_path(m) for m in modes}
     out: dict[str, LiftedSet] = {}
     for m, p in paths.items():
         if p is not None and p.is_file():
@@ -253,9 +251,9 @@ def prepare_synth_experiment(
     streams of ``rposelib.synth`` disjoint from each other and from the embedded tiny sets,
     which use seeds 1-4). The limb prior is ``prior`` if given, else the shipped
     ``data/prior/<preset>_synth.npz`` (the one the pipeline uses), else one fitted on
-    ``n_prior`` frames of seed ``seed + 100``. ``lift_options`` go to
-    :func:`rposelib.pose3d.lifting.lift` (:class:`~rposelib.pose3d.lifting.LiftOptions`; None = ``LiftOptions()``,
-    ``{}`` = the paper's plain lifting). Cached under ``cache_dir`` (default
+    ``n_prior`` frames of seed ``seed + 100``. ``lift_options`` say how
+    to lift (:class:`~rposelib.pose3d.lifting.LiftOptions`; None = ``LiftOptions()``,
+    ``LiftOptions.plain()`` = the paper's plain lifting). Cached under ``cache_dir`` (default
     ``build/pairs``) keyed by every input, so a second call is a load.
     """
 

@@ -52,7 +52,6 @@ __all__ = [
     "match_limbs",
     "assemble",
     "group",
-    "group_batch",
     "steps_in_pixels",
 ]
 
@@ -357,24 +356,6 @@ def group(
             "person_score": person_score,
         }
     return kp
-
-
-def group_batch(
-    heatmaps: np.ndarray,
-    pafs: np.ndarray,
-    stride: float,
-    scale: float = 1.0,
-    params: GroupingParams | None = None,
-) -> list[np.ndarray]:
-    """:func:`group` for every frame of a batch ``(B, J+1, h, w)``, ``(B, 2L, h, w)``."""
-    heatmaps = np.asarray(heatmaps)
-    pafs = np.asarray(pafs)
-    if heatmaps.ndim != 4 or pafs.ndim != 4 or len(heatmaps) != len(pafs):
-        raise ShapeError(
-            f"expected batched maps (B, J+1, h, w) and (B, 2L, h, w), got "
-            f"{describe_array(heatmaps)} and {describe_array(pafs)}"
-        )
-    return [group(h, p, stride, scale, params) for h, p in zip(heatmaps, pafs, strict=True)]
 
 
 def steps_in_pixels(steps: dict[str, Any], stride: float, scale: float = 1.0) -> dict[str, Any]:

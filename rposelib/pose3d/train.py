@@ -441,7 +441,7 @@ def with_overrides(base: TrainConfig, **kw: Any) -> TrainConfig:
 
 
 def predict_lifted_set(model: PoseRegressor, ls: Any) -> np.ndarray:
-    """Refine every lifted person of a :class:`rposelib.pose3d.pairs.LiftedSet`: (N, J, 3) metres."""
+    """Refine every lifted person of a :class:`~rposelib.pose3d.pairs.LiftedSet`: (N, J, 3) m."""
     conf = ls.conf if model.config.channels == 4 else None
     return model.predict(ls.lifted, conf)
 

@@ -6,8 +6,8 @@ and the figure's JSON, so it opens in any browser without a network. With
 that records JavaScript errors and, once the plot has rendered, writes a JSON
 status into ``<pre id="rpose-status">`` (number of plots and traces, every
 canvas with its WebGL context and how many of its pixels were drawn, and the
-errors). the project's browser test (``tests/support/browser.py``) reads that status back from headless
-Chromium.
+errors). The project's browser test (``tests/support/browser.py``) reads that
+status back from headless Chromium.
 """
 
 from __future__ import annotations

@@ -1,0 +1,8 @@
+"""Shared set-up of the test suite: ``tests/`` on the import path for ``support``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
