@@ -147,6 +147,7 @@ def synth_lifted_sets(
         "prior": prior_fingerprint(prior),
         "lift_options": opts,
     }
+
     def cache_path(m: str) -> Path | None:
         if cache_dir is None:
             return None
