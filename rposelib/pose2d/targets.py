@@ -23,8 +23,9 @@ landmarks; occluded ones are left to the limb prior. A bottom-up grouping,
 though, needs connected chains: a hand can only join its person through its
 elbow. We therefore use the rule ``label="self"`` by default
 (:func:`rposelib.frames.label_mask`): a joint gets a peak when it is ``valid``
-(has a label), inside the grid, and either ``visible`` or hidden *only by its own body* (the pixel it projects to shows
-the same person, e.g. an elbow behind its own forearm). Joints hidden by
+(has a label), inside the grid, and either ``visible`` or hidden *only by its
+own body* (the pixel it projects to shows the same person, e.g. an elbow
+behind its own forearm). Joints hidden by
 another person or by an object get no peak, so they stay "missed" for the
 limb prior as in the paper. ``label="visible"`` (strict) and
 ``label="valid"`` (every labelled joint) are available for experiments. A
