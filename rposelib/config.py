@@ -11,8 +11,6 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
-import torch
-
 from rposelib.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -46,6 +44,8 @@ def torch_device(name: str) -> torch.device:
     Raises :class:`rposelib.errors.ConfigError` naming the device when it is not
     a valid device string or is not available on this machine.
     """
+    # imported here: this ground-floor module (the smoke switch, the folders) needs no torch
+    import torch
 
     try:
         dev = torch.device(name)

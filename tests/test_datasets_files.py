@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 import scipy.io
-import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -16,8 +15,6 @@ from rposelib.testing.layouts import (
     write_depth_npy,
     write_depth_png,
 )
-
-torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@
 import h5py
 import numpy as np
 import pytest
-import torch
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
 from rposelib.cli import main
@@ -16,8 +15,6 @@ from rposelib.testing.layouts import (
     write_itop,
     write_panoptic_sequence,
 )
-
-torch.set_num_threads(1)
 
 
 def _run(capsys, *argv):

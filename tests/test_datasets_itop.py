@@ -17,8 +17,6 @@ from rposelib.errors import DataFormatError
 from rposelib.skeleton import HEAD, L_FOOT
 from rposelib.testing.layouts import simple_frames, write_itop
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def truth():

@@ -28,7 +28,6 @@ from rposelib.testing.layouts import (
     write_panoptic_sequence,
 )
 
-torch.set_num_threads(1)
 C = {n: i for i, n in enumerate(COCO19_NAMES)}
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,7 +21,6 @@ from rposelib.pose3d.people import (
 )
 from rposelib.pose3d.prior import LimbPrior
 
-torch.set_num_threads(1)
 J = sk.NUM_JOINTS
 CAM = ITOP_XTION
 

@@ -145,9 +145,6 @@ def test_bad_shapes():
 
 
 def test_precision_recall_plot_and_table():
-    import matplotlib
-
-    matplotlib.use("Agg")
     gt = [gt_people([(100, 120)])]
     rep = evaluate_2d([as_pred(gt[0])], gt, [np.ones((1, NUM_JOINTS), bool)])
     ax = plot_precision_recall({"toy": rep})

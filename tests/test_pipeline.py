@@ -7,7 +7,6 @@ regressor and the bookkeeping are tested on known answers without a trained mode
 
 import numpy as np
 import pytest
-import torch
 
 from rposelib.camera import ITOP_XTION
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, ValueRangeError
@@ -20,8 +19,6 @@ from rposelib.pose3d.people import accept_people
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import build_regressor, fit_standardizer, save_regressor
 from rposelib.synth import generate
-
-torch.set_num_threads(1)
 
 
 class OracleDetector:

@@ -17,8 +17,6 @@ from rposelib.pose2d.targets import make_targets, pad_people
 from rposelib.skeleton import NUM_JOINTS
 from rposelib.testing.layouts import simple_frames
 
-torch.set_num_threads(1)
-
 
 class OracleCNN(PoseCNN):
     """Returns the ground-truth targets of a frame, whatever the input (stride 8)."""

@@ -29,8 +29,6 @@ from rposelib.pose2d.models import (
 )
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 
-torch.set_num_threads(1)
-
 ARCHS = ("mpm", "rpm", "hg")
 PAPER_PARAMS = {"mpm": 304.9e3, "rpm": 2.84e6, "hg": 12.9e6}
 EXPECTED = {"mpm": (8, 4), "rpm": (8, 2), "hg": (4, 2)}  # stride, stages

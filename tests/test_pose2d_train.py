@@ -27,8 +27,6 @@ from rposelib.pose2d.train import (
 from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 from rposelib.testing.layouts import simple_frames
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def samples():

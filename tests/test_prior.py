@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -13,8 +13,8 @@ from rposelib.benchmarks.baselines import recover_reference
 from rposelib.errors import DataFormatError, ShapeError, ValueRangeError
 from rposelib.pose3d.people import dummy_fill
 from rposelib.pose3d.prior import PRIOR_FORMAT, LimbPrior, gaussian_condition, limb_features
+from rposelib.viz.skeleton3d import plot_pose_3d
 
-torch.set_num_threads(1)
 J = sk.NUM_JOINTS
 
 
@@ -324,12 +324,6 @@ def test_marginal_prior_ignores_the_parent(prior) -> None:
 
 
 def test_plot_pose_3d_draws() -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from rposelib.viz.skeleton3d import plot_pose_3d
 
     fig = plt.figure()
     ax = fig.add_subplot(projection="3d")

@@ -24,7 +24,6 @@ from rposelib.pose3d.regressor import (
 )
 from rposelib.skeleton import NUM_JOINTS
 
-torch.set_num_threads(1)
 J = NUM_JOINTS
 
 

@@ -6,7 +6,6 @@ import argparse
 
 import numpy as np
 import pytest
-import torch
 
 from rposelib.cli import evaluate, ship_regressors, train3d
 from rposelib.cli.train3d import max_gap_arg
@@ -22,8 +21,6 @@ from rposelib.pose3d.regressor import (
     save_regressor,
 )
 from rposelib.skeleton import NUM_JOINTS
-
-torch.set_num_threads(1)
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -13,12 +13,6 @@ from hypothesis import strategies as st
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, Camera
-from rposelib.errors import DataFormatError, ShapeError, ValueRangeError
-from rposelib.frames import Frame, Person
-from rposelib.synth.sensor import quantize_mm
-
-torch.set_num_threads(1)
-
 from rposelib.datasets.shards import (  # noqa: E402
     FORMAT,
     TINY_DATASETS,
@@ -31,6 +25,9 @@ from rposelib.datasets.shards import (  # noqa: E402
     write_shard,
     write_shards,
 )
+from rposelib.errors import DataFormatError, ShapeError, ValueRangeError
+from rposelib.frames import Frame, Person
+from rposelib.synth.sensor import quantize_mm
 
 CAM = Camera(100.0, 100.0, 15.5, 11.5, 32, 24, "tiny")
 

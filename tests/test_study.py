@@ -2,19 +2,12 @@
 
 import json
 
-import matplotlib
-
-matplotlib.use("Agg")
-
 import numpy as np
-import torch
 
 from rposelib.cli import main
 from rposelib.experiments.study import format_summary, plot_parts, summarize_frames
 from rposelib.metrics import evaluate_poses
 from rposelib.synth import generate
-
-torch.set_num_threads(1)
 
 
 def test_summary_of_frames():

@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
-import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
@@ -30,8 +25,6 @@ from rposelib.synth.poses import (  # noqa: E402
     sample_pose_params,
 )
 from rposelib.synth.sensor import KINECT_V2, XTION, quantize_mm
-
-torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,6 @@ from rposelib.pose3d.train import (
 )
 from rposelib.skeleton import NUM_JOINTS
 
-torch.set_num_threads(1)
 J = NUM_JOINTS
 
 

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from rposelib.frames import label_mask
+from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.grouping import group
 from rposelib.pose2d.targets import make_targets, pad_people
 from rposelib.synth import make_frame
@@ -72,8 +73,6 @@ def run(quick: bool = False) -> str:
             rows.append((preset, shape, f"ground-truth maps, scale {scale}", maps[0][0].shape[1:],
                          np.mean([f.num_people for f in frames]), ms))  # fmt: skip
     try:
-        from rposelib.pose2d.detector import Detector
-
         det = Detector.from_checkpoint()
         for preset, frames in sets.items():
             heat, pafs = det.predict_maps(np.stack([f.depth for f in frames]))

@@ -27,34 +27,14 @@ import numpy as np
 import torch
 
 from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.costs import CNN_SIZES, PAPER_TABLE1, cnn_fps
 from rposelib.experiments.synthetic import synth_frames
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.models import build_model, count_parameters
 from rposelib.pose2d.train import TrainConfig, evaluate_detector, prepare_samples, train
 
-PAPER = {  # Table 1 of the paper (GTX 1050, ITOP)
-    "mpm": {"name": "MPM", "params": "304.9 K", "fps": 84, "f": 0.96},
-    "rpm": {"name": "RPM", "params": "2.84 M", "fps": 35, "f": 0.96},
-    "hg": {"name": "HG", "params": "12.9 M", "fps": 18, "f": 0.97},
-}
-SIZES = ((240, 320), (424, 512))
-
-
-@torch.no_grad()
-@torch.inference_mode()
-def cnn_fps(model: torch.nn.Module, hw: tuple[int, int], repeats: int) -> float:
-    """Frames/s of ``model`` on one (1, 1, H, W) input: 1 / median time of ``repeats``
-    passes, after two warm-up passes (the first calls of a shape pay one-off setup)."""
-    model.eval()
-    x = torch.zeros(1, 1, *hw)
-    model(x)
-    model(x)
-    times = []
-    for _ in range(max(1, repeats)):
-        t = time.perf_counter()
-        model(x)
-        times.append(time.perf_counter() - t)
-    return 1.0 / float(np.median(times))
+PAPER = PAPER_TABLE1
+SIZES = CNN_SIZES
 
 
 def train_budget(

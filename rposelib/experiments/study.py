@@ -38,9 +38,18 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from rposelib.benchmarks import load_benchmark
 from rposelib.config import BUILD_DIR, is_smoke
+from rposelib.datasets.itop import ITOPDataset
+from rposelib.datasets.panoptic import PanopticKinectSequence
 from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.costs import (
+    CNN_SIZES,
+    PAPER_TABLE1,
+    cnn_fps,
+    cost_per_people,
+    format_cost_table,
+    plot_cost,
+)
 from rposelib.experiments.detectors import train_detector
 from rposelib.experiments.notebooks import execute_notebooks
 from rposelib.experiments.synthetic import SPLIT_SEEDS, Experiment, prepare_synth_experiment
@@ -155,14 +164,13 @@ def table1(
 ) -> tuple[str, dict]:
     """Table 1 analogue: params and CPU FPS per CNN; F-score of the detector per setting."""
 
-    bench = load_benchmark("pose2d")
     det = Detector.from_checkpoint(detector_path)
     fscores = {s: float(evaluate_detector(det, fr).max_fscore) for s, fr in test_frames.items()}
     rows, numbers = [], {}
     for arch in ("mpm", "rpm", "hg"):
         model = build_model(arch, seed=0)
-        fps = [bench.cnn_fps(model, hw, repeats) for hw in bench.SIZES]
-        paper = bench.PAPER[arch]
+        fps = [cnn_fps(model, hw, repeats) for hw in CNN_SIZES]
+        paper = PAPER_TABLE1[arch]
         f = {s: fscores[s] for s in fscores} if arch == det.model.arch else {}
         numbers[arch] = {"params": count_parameters(model), "fps": fps, "fscore": f}
         fcells = " | ".join(f"{f[s]:.3f}" if s in f else "-" for s in test_frames)
@@ -208,14 +216,10 @@ def _real_sets(setting: str, args: StudyOptions, source: Any) -> tuple[Any, dict
 
     limit = args.max_real_frames
     if setting == "itop":
-        from rposelib.datasets.itop import ITOPDataset
-
         train = ITOPDataset.from_folder(args.itop, split="train", view="side")
         test = ITOPDataset.from_folder(args.itop, split="test", view="side")
         prior = LimbPrior.fit(train.joints3d(), train.valid())
     else:
-        from rposelib.datasets.panoptic import PanopticKinectSequence
-
         dirs = args.panoptic.split(",")
         train = PanopticKinectSequence(dirs[0])
         test = PanopticKinectSequence(dirs[-1])
@@ -466,7 +470,6 @@ def run_study(args: StudyOptions) -> int:
     if "panoptic" in trained:
         t0 = time.perf_counter()
         print("[4/6] cost per person: pipeline stages on frames with 1-8 people", flush=True)
-        bench = load_benchmark("pipeline")
         r = trained["panoptic"]
         pipe = Pipeline(
             Detector.from_checkpoint(det_path, device=args.device),
@@ -475,10 +478,10 @@ def run_study(args: StudyOptions) -> int:
             "rpose",
         )
         counts = (1, 2, 4, 8) if smoke else (1, 2, 3, 4, 5, 6, 7, 8)
-        rows = bench.cost_per_people(counts, frames_per_count=2 if smoke else 6, pipeline=pipe)
-        cost = bench.format_table(rows)
+        rows = cost_per_people(counts, frames_per_count=2 if smoke else 6, pipeline=pipe)
+        cost = format_cost_table(rows)
         print(cost, flush=True)
-        bench.plot(rows, report_dir / "cost_per_person.png")
+        plot_cost(rows, report_dir / "cost_per_person.png")
         md.append(
             "## Cost against the number of people\n\nR-Pose pipeline (MPM, grouping, lifting "
             "and prior, regressor), CPU, batch 1, Kinect v2 frames.\n\n"

@@ -171,7 +171,7 @@ def example_frames(preset: str = "itop", n: int = 3, seed: int = 0) -> list[Fram
     for ITOP, three for Panoptic). Seeded either way.
     """
 
-    try:
+    try:  # the synthetic renderer needs open3d, which a reader-only install may lack
         from rposelib.synth import generate
     except ImportError:
         people = 1 if preset == "itop" else 3
