@@ -2,7 +2,7 @@
 
 Each module here exposes ``run(quick: bool = False) -> str`` (its table as
 Markdown text) and helpers that the study and the notebooks reuse (for example
-:func:`rposelib.benchmarks.pipeline.cost_per_people`). They live inside the
+:func:`rposelib.experiments.costs.cost_per_people`). They live inside the
 package, not in a folder beside it, so that ``rpose bench`` works from an
 installed wheel as from a checkout, and the study imports them like any other
 module instead of loading files by path.

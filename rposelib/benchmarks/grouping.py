@@ -8,7 +8,7 @@ are (a) the exact targets of the ground truth, on the detector's grid
 Targets (issue 4): <= 5 ms per 320x240 single-person frame and <= 20 ms per
 512x424 frame with 4 people.
 
-Run: ``.venv/bin/python benchmarks/bench_grouping.py [--quick]``.
+Run: ``.venv/bin/python -m rposelib.benchmarks.grouping [--quick]``.
 """
 
 from __future__ import annotations

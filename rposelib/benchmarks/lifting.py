@@ -6,7 +6,7 @@ landmarks are the projections of their joints plus 1.5 px noise, and exactly
 knees and feet), so every person needs the prior. Targets (issue 5):
 >= 100,000 people/s batched, <= 0.5 ms for one frame of 4 people.
 
-Run: ``.venv/bin/python benchmarks/bench_lifting.py [--quick]``.
+Run: ``.venv/bin/python -m rposelib.benchmarks.lifting [--quick]``.
 """
 
 from __future__ import annotations

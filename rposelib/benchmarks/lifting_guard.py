@@ -14,7 +14,7 @@ the R-Pose regressor in the compact setting and prints the test AP@10cm per body
 part. The 2D detections are made once and kept in ``--cache`` (keyed by the
 detector file's sha256 and the frame counts).
 
-Run: ``.venv/bin/python benchmarks/bench_lifting_guard.py --preset panoptic
+Run: ``.venv/bin/python -m rposelib.benchmarks.lifting_guard --preset panoptic
 --frames 1500 150 200 --gaps none 0.3 0.4 0.5 0.8 [--out FILE]``.
 """
 

@@ -9,7 +9,7 @@ small training budget (same frames, same number of steps and batch size,
 same augmentation and seed). The paper's FPS were measured on a GTX 1050 and
 its F-scores after full training on ITOP; compare the ordering, not the values.
 
-Run: ``.venv/bin/python benchmarks/bench_pose2d.py [--quick] [--steps N | --minutes M]
+Run: ``.venv/bin/python -m rposelib.benchmarks.pose2d [--quick] [--steps N | --minutes M]
 [--out FILE]`` (``--minutes``: the equal budget is M minutes of training each, which
 on a CPU gives the small MPM many more steps than RPM or HG);
 ``--pretrained [--fresh N]`` instead prints the F-scores of the committed

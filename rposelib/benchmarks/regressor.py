@@ -1,6 +1,6 @@
 """Speed of the 3D regressors: parameters, poses/s at batch 1 and batched, int8 accuracy.
 
-Run: ``.venv/bin/python benchmarks/bench_regressor.py [--quick]`` (or ``rpose bench regressor``).
+Run: ``.venv/bin/python -m rposelib.benchmarks.regressor [--quick]`` (or ``rpose bench regressor``).
 
 Prints, for the paper's size (width 2048, 12.8 M parameters) and the compact CPU
 default (width 512):

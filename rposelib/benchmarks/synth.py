@@ -8,7 +8,7 @@ is what a user waits. Targets (issue 2): >= 100 ``itop`` and >= 30
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_synth.py [--quick]
+    .venv/bin/python -m rposelib.benchmarks.synth [--quick]
 """
 
 from __future__ import annotations

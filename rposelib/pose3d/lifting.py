@@ -24,7 +24,8 @@ still without depth:
 
 :class:`LiftResult` says which landmarks were depth-recovered and which could
 not be (no valid depth anywhere on the person); those get the point
-``(0, 0, 0)`` and must be treated as missed (:func:`lift_people` does).
+``(0, 0, 0)`` and must be treated as missed
+(:func:`rposelib.pose3d.people.lift_people` does).
 
 :func:`rposelib.pose3d.people.lift_people` combines lifting with the paper's
 acceptance rule and the limb prior or the dummy fill of the R-Pose⁻ variant.

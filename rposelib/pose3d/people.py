@@ -40,23 +40,20 @@ __all__ = [
 #: The R-Pose⁻ dummy value: a missed joint is put at the camera origin
 #: ``(0, 0, 0)``. This is what the authors' inference code produces for a
 #: landmark that was not detected (its keypoint is ``(0, 0)`` with no depth,
-#: which lifts to the origin), and it is what :func:`lift` writes for
+#: which lifts to the origin), and it is what
+#: :func:`rposelib.pose3d.lifting.lift` writes for
 #: undetected joints. After standardisation it is a far-off, constant input
 #: that the regressor can recognise as "missing", but the residual network
 #: then has to regress the whole joint position, which is why R-Pose⁻ loses
 #: accuracy when many joints are missed (multi-person scenes).
 DUMMY_VALUE: float = 0.0
 
-
 #: Confidence given to joints recovered by the limb prior in the R-Pose*
 #: input (the paper's σ = 0.1).
 RECOVERED_CONFIDENCE: float = 0.1
 
-
 #: The acceptance rule needs Neck and Torso plus this many of the shoulders and hips.
 MIN_TRUNK_JOINTS: int = 2
-
-
 _TRUNK = np.asarray(TRUNK_JOINTS, np.int64)
 
 
