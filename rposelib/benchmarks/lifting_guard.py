@@ -33,6 +33,7 @@ import torch
 from rposelib.config import BUILD_DIR
 from rposelib.experiments.synthetic import SPLIT_SEEDS, synth_chunks
 from rposelib.metrics import tables_to_markdown
+from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, find_detector, make_source
 from rposelib.pose3d.prior import shipped_prior
 from rposelib.pose3d.train import (
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     cfg = replace(with_overrides(COMPACT, epochs=args.epochs, width=args.width), variant="rpose")
     tables, people = {}, []
     for gap in args.gaps:
-        opts = {} if gap == "none" else {"max_gap": float(gap)}
+        opts = LiftOptions.plain() if gap == "none" else LiftOptions(max_gap=float(gap))
         sets = {
             s: LiftedSet.concatenate(
                 [
