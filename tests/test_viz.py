@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import plotly.graph_objects as go
@@ -12,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from support.frames import stick_frame as demo_frame
 
+from rposelib.config import REPO_ROOT
 from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS, NUM_LIMBS
 from rposelib.viz import (
@@ -34,7 +36,15 @@ from rposelib.viz import (
     take_matched,
     worst_cases,
 )
-from rposelib.viz.export import STATUS_ELEMENT_ID, inject_status_script
+from rposelib.viz.browse import pick_comparison_case
+from rposelib.viz.export import (
+    NOJS_NOTE_CLASS,
+    NOTEBOOK_RENDERERS,
+    STATUS_ELEMENT_ID,
+    inject_status_script,
+    plotlyjs_bundle,
+    use_notebook_renderer,
+)
 
 torch.set_num_threads(1)
 
@@ -176,6 +186,39 @@ def test_frame_figure_one_person_and_layers(frame):
     assert names(gt_only) == ["GT bones p0", "GT joints p0", "GT bones p1", "GT joints p1"]
 
 
+def _ranges(scene) -> np.ndarray:
+    return np.array([scene.xaxis.range, scene.yaxis.range, scene.zaxis.range], dtype=float)
+
+
+def test_one_person_view_is_framed_on_the_person(frame):
+    pred = fake_predictions([frame], noise_cm=5, seed=0)[0]
+    lifted = frame.joints3d() + [0, 0, -0.4]  # in front of the body
+    view = frame_figure(frame, pred, person=1, lifted=lifted, max_points=500)
+    assert "frustum" not in names(view)  # the frustum is opt-in in a one-person view
+    r = _ranges(view.layout.scene)  # (3, 2): lo, hi per axis
+    pts = np.concatenate([frame.joints3d()[1], pred[1], lifted[1]])
+    np.testing.assert_allclose(r[:, 0], pts.min(0) - 0.3, atol=1e-3)
+    np.testing.assert_allclose(r[:, 1], pts.max(0) + 0.3, atol=1e-3)
+    assert view.layout.scene.aspectmode == "manual"
+    ratio = view.layout.scene.aspectratio
+    ext = r[:, 1] - r[:, 0]
+    np.testing.assert_allclose([ratio.x, ratio.y, ratio.z], ext / ext.max(), atol=1e-3)
+    assert view.layout.scene.camera.up.y == -1
+    with_frustum = frame_figure(frame, pred, person=1, show_frustum=True, max_points=100)
+    assert "frustum" in names(with_frustum)
+    loose = frame_figure(frame, pred, person=1, fit_margin=None, max_points=100)
+    assert loose.layout.scene.xaxis.range is None and loose.layout.scene.aspectmode == "data"
+    everyone = frame_figure(frame, pred, max_points=100)
+    assert "frustum" in names(everyone) and everyone.layout.scene.xaxis.range is None
+    # a frame that holds one person is a one-person view too
+    alone = demo_frame("itop", 1, seed=3)
+    solo = frame_figure(alone, max_points=100)
+    assert "frustum" not in names(solo) and solo.layout.scene.xaxis.range is not None
+    assert "all people" in solo.layout.title.text
+    solo_cam = frame_figure(alone, max_points=100, show_frustum=True, fit_margin=None)
+    assert "frustum" in names(solo_cam) and solo_cam.layout.scene.xaxis.range is None
+
+
 def test_frame_figure_bad_input(frame):
     with pytest.raises(ShapeError, match="aligned with frame.people"):
         frame_figure(frame, np.zeros((3, NUM_JOINTS, 3)))
@@ -249,12 +292,17 @@ def test_person_errors_and_worst_cases(frames):
     assert by[(1, 0)].max_cm == pytest.approx(30.0, abs=1e-3)
     assert by[(1, 0)].worst_joint == JOINT_NAMES[5]
     assert by[(2, 0)].mpjpe_cm == float("inf") and by[(2, 0)].n_missing == NUM_JOINTS
+    # found people ranked worst first; the missed one is listed apart
     worst = worst_cases(frames, preds, n=3)
-    assert [(e.frame, e.person) for e in worst] == [(2, 0), (0, 1), (1, 2)]
-    assert worst[1].label == "f0 p1: 10.0 cm"
+    assert [(e.frame, e.person) for e in worst] == [(0, 1), (1, 2), (1, 0)]
+    assert all(e.found for e in worst) and worst[0].label == "f0 p1: 10.0 cm"
+    missed = [e for e in errs if not e.found]
+    assert [(e.frame, e.person) for e in missed] == [(2, 0)] and missed[0].label == "f2 p0: missed"
+    with_missing = worst_cases(frames, preds, n=3, include_missing=True)
+    assert [(e.frame, e.person) for e in with_missing] == [(2, 0), (0, 1), (1, 2)]
     assert [(e.frame, e.person) for e in worst_cases(frames, preds, 2, by="max")] == [
-        (2, 0),
         (1, 0),
+        (0, 1),
     ]
     with pytest.raises(ShapeError, match="aligned"):
         person_errors(frames, [p[:1] for p in preds])
@@ -304,10 +352,47 @@ def test_browse_figure_slider_switches_views(frames):
 
 def test_browse_worst_cases(frames):
     preds = fake_predictions(frames, noise_cm=5, seed=0)
+    preds[1][0] = np.nan  # a missed person is not a worst case
     worst = worst_cases(frames, preds, n=2)
-    fig = browse_figure(frames, preds, items=[(e.frame, e.person) for e in worst], max_points=300)
+    assert all(e.found for e in worst) and (1, 0) not in [(e.frame, e.person) for e in worst]
+    items = [(e.frame, e.person) for e in worst]
+    fig = browse_figure(frames, preds, items=items, pred_label="R-Pose", max_points=300)
     assert fig.layout.meta["views"] == [f"f{e.frame} p{e.person}" for e in worst]
     assert f"MPJPE {worst[0].mpjpe_cm:.1f} cm" in fig.layout.title.text
+    owner = np.asarray(fig.layout.meta["trace_view"])
+    for v, (fi, pi) in enumerate(items):
+        shown = [fig.data[i] for i in np.flatnonzero(owner == v)]
+        # the legend is named after the variant, and every prediction it lists is drawn
+        assert f"R-Pose joints p{pi}" in [t.name for t in shown]
+        assert not any(t.name.startswith("pred") for t in shown)
+        for t in shown:
+            assert np.isfinite(np.asarray(t.x, dtype=float)).any(), t.name
+        # each step frames its person: the scene ranges hold their GT and prediction
+        layout = fig.layout.sliders[0].steps[v].args[1]
+        box = np.array([layout[f"scene.{a}axis.range"] for a in "xyz"])
+        pts = np.concatenate([frames[fi].joints3d()[pi], preds[fi][pi]])
+        assert np.all(box[:, 0] < pts.min(0)) and np.all(pts.max(0) < box[:, 1])
+        assert layout["scene.aspectmode"] == "manual"
+    np.testing.assert_allclose(_ranges(fig.layout.scene), np.array(_step_box(fig, 0)))
+
+
+def _step_box(fig: go.Figure, v: int) -> list[list[float]]:
+    layout = fig.layout.sliders[0].steps[v].args[1]
+    return [layout[f"scene.{a}axis.range"] for a in "xyz"]
+
+
+def test_browse_figure_all_people_views_fit_their_data(frames):
+    fig = browse_figure(frames, None, max_points=200)
+    for v in range(len(frames)):
+        box = np.array(_step_box(fig, v))
+        xyz = [
+            np.stack([np.asarray(t[a], dtype=float) for a in "xyz"], 1)
+            for t, o in zip(fig.data, fig.layout.meta["trace_view"], strict=True)
+            if o == v
+        ]
+        pts = np.concatenate(xyz)
+        pts = pts[np.isfinite(pts).all(1)]
+        assert np.all(box[:, 0] <= pts.min(0)) and np.all(pts.max(0) <= box[:, 1])
 
 
 def test_compare_variants_side_by_side(frame):
@@ -319,21 +404,99 @@ def test_compare_variants_side_by_side(frame):
     assert {t.scene for t in fig.data} == {"scene", "scene2"}
     n = names(fig)
     assert "R-Pose joints p1" in n and "C-Reg joints p1" in n and "GT joints p0" not in n
+    lifted = frame.joints3d() + [0, 0, -0.05]
+    with_lifted = compare_variants(frame, {"R-Pose": a, "C-Reg": b}, person=1, lifted=lifted)
+    lifted_traces = [t for t in with_lifted.data if t.name == "lifted p1"]
+    assert [t.scene for t in lifted_traces] == ["scene", "scene2"]
+    assert [bool(t.showlegend is not False) for t in lifted_traces] == [True, False]
     titles = [a.text for a in fig.layout.annotations]
     ea = np.nanmean(per_joint_errors_cm(a[1], frame.joints3d()[1]))
     assert titles[0] == f"R-Pose: MPJPE {ea:.1f} cm" and titles[1].startswith("C-Reg: MPJPE")
     assert sum(bool(t.marker.showscale) for t in fig.data if t.mode == "markers") == 1
     assert fig.layout.scene.camera == fig.layout.scene2.camera
+    # both scenes show the same box, framed on the person and both predictions
+    np.testing.assert_allclose(_ranges(fig.layout.scene), _ranges(fig.layout.scene2))
+    far = b.copy()
+    far[1] += [0.8, 0, 0]  # a prediction on a neighbour's points
+    wide = compare_variants(frame, {"R-Pose": a, "C-Reg": far}, person=1, max_points=100)
+    assert _ranges(wide.layout.scene)[0, 1] >= far[1][:, 0].max()
+    np.testing.assert_allclose(_ranges(wide.layout.scene), _ranges(wide.layout.scene2))
     with pytest.raises(ShapeError):
         compare_variants(frame, {"x": a[:1]})
     with pytest.raises(ValueRangeError):
         compare_variants(frame, {})
 
 
+def test_pick_comparison_case_follows_its_rule(frames):
+    gt = [f.joints3d() for f in frames]  # 2 + 3 + 1 people
+    offsets_a = [[0.02, 0.10], [0.05, 0.01, 0.08], [0.03]]  # metres, per person
+    offsets_b = [[0.03, 0.11], [0.30, 0.02, 0.09], [0.04]]
+
+    def shifted(offsets):  # every joint of person p moved by offsets[f][p] metres along x
+        return [
+            g + np.asarray(o, np.float32)[:, None, None] * np.array([1, 0, 0], np.float32)
+            for g, o in zip(gt, offsets, strict=True)
+        ]
+
+    a, b = shifted(offsets_a), shifted(offsets_b)
+    b[0][1] = np.nan  # C-Reg missed f0 p1: not a candidate
+    variants = {"R-Pose": a, "C-Reg": b}
+    med = pick_comparison_case(frames, variants, rule="median")
+    # candidates' R-Pose errors: 2, 5, 1, 8, 3 cm -> sorted 1, 2, 3, 5, 8 -> median 3 (f2 p0)
+    assert (med.frame, med.person, med.n_candidates) == (2, 0, 5)
+    assert med.mpjpe_cm["R-Pose"] == pytest.approx(3.0, abs=1e-3)
+    assert med.mpjpe_cm["C-Reg"] == pytest.approx(4.0, abs=1e-3) and med.rule == "median"
+    gap = pick_comparison_case(frames, variants, rule="largest_gap")
+    assert (gap.frame, gap.person) == (1, 0)  # 5 cm vs 30 cm
+    even = pick_comparison_case(frames[:1], {"R-Pose": a[:1]})  # 2 and 10 cm: lower middle
+    assert (even.frame, even.person) == (0, 0)
+    with pytest.raises(ValueRangeError, match="rule"):
+        pick_comparison_case(frames, variants, rule="best")
+    with pytest.raises(ValueRangeError, match="at least 2"):
+        pick_comparison_case(frames, {"R-Pose": a}, rule="largest_gap")
+    nobody = [np.full_like(g, np.nan) for g in gt]
+    with pytest.raises(ValueRangeError, match="no person is found"):
+        pick_comparison_case(frames, {"R-Pose": a, "C-Reg": nobody})
+
+
+def test_notebook_renderer_stores_offline_html_and_plotly_json(frame, monkeypatch):
+    import plotly.io as pio
+
+    monkeypatch.setattr(pio.renderers, "default", pio.renderers.default)  # restored afterwards
+    assert use_notebook_renderer() == NOTEBOOK_RENDERERS == pio.renderers.default
+    assert use_notebook_renderer() == NOTEBOOK_RENDERERS  # calling it twice is harmless
+    bundle = frame_figure(frame, max_points=100)._repr_mimebundle_()
+    assert set(bundle) == {"application/vnd.plotly.v1+json", "text/html"}
+    html = bundle["text/html"]
+    (div_id,) = re.findall(r'<div id="([0-9a-f-]+)" class="plotly-graph-div"', html)
+    assert re.search(rf'Plotly\.newPlot\(\s*"{div_id}"', html)
+    assert f'class="{NOJS_NOTE_CLASS}"' in html and "needs JavaScript" in html
+    assert "http://" not in html and "https://" not in html  # no CDN: works offline
+    assert "plotly.js v" not in html  # plotly.js comes once per notebook, not per figure
+    js = plotlyjs_bundle()
+    assert js["text/html"].startswith("<script>") and "plotly.js v" in js["text/html"][:2000]
+    assert "window.Plotly = Plotly" in js["text/html"] and "https://" not in js["text/html"][:500]
+
+
+def test_library_modules_disable_the_open3d_web_visualiser_before_importing_it():
+    """Every module that imports open3d sets OPEN3D_DISABLE_WEB_VISUALIZER first (no banner)."""
+    importing = []
+    for path in sorted((REPO_ROOT / "rposelib").rglob("*.py")):
+        src = path.read_text()
+        hits = [m.start() for m in re.finditer(r"^\s*(import open3d|from open3d)", src, re.M)]
+        if not hits:
+            continue
+        importing.append(path.name)
+        guard = src.find('os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER"')
+        assert 0 <= guard < min(hits), f"{path} imports open3d before disabling its web visualiser"
+    assert "viewer3d.py" in importing and "render.py" in importing
+
+
 def test_frame_browser_widget_redraws(frames, monkeypatch):
     import plotly.io as pio
 
-    monkeypatch.setattr(pio.renderers, "default", "jupyterlab")  # as notebook 06 sets it
+    monkeypatch.setattr(pio.renderers, "default", pio.renderers.default)  # restored afterwards
+    use_notebook_renderer()  # as notebook 06 sets it
     preds = {"noisy": fake_predictions(frames, 5, 0)}
     b = FrameBrowser(frames, preds, max_points=200)
     assert len(b.figure.data) == 2 + 4 * 2
@@ -443,15 +606,24 @@ def test_pipeline_predictions_aligns_the_pipeline_output(monkeypatch, tmp_path, 
 def test_missing_people_in_worst_cases_and_comparisons(frame):
     pred = frame.joints3d() + 0.02
     pred[1] = np.nan
-    worst = worst_cases([frame], [pred], n=2)
-    assert worst[0].person == 1 and worst[0].mpjpe_cm == float("inf")
-    found = worst_cases([frame], [pred], n=2, include_missing=False)
-    assert [e.person for e in found] == [0]
+    assert [e.person for e in worst_cases([frame], [pred], n=2)] == [0]
+    worst = worst_cases([frame], [pred], n=2, include_missing=True)
+    assert worst[0].person == 1 and worst[0].mpjpe_cm == float("inf") and not worst[0].found
     fig = compare_variants(frame, {"a": pred, "b": pred + 0.01}, person=1, max_points=100)
     assert [a.text for a in fig.layout.annotations] == ["a: not found", "b: not found"]
-    view = frame_figure(frame, pred, person=1, max_points=100)
+    # a missed person gets no prediction traces: the legend lists only what is drawn
+    view = frame_figure(frame, pred, person=1, max_points=100, pred_label="R-Pose")
+    assert not any(n.startswith("R-Pose") for n in names(view))
     assert "MPJPE" not in view.layout.title.text
-    assert "error: missing" in view.data[names(view).index("pred joints p1")].text[0]
+    assert "not found by R-Pose" in view.layout.title.text
+    both = frame_figure(frame, pred, max_points=100, pred_label="R-Pose")
+    assert "R-Pose joints p0" in names(both) and "R-Pose joints p1" not in names(both)
+    assert "1 of 2 not found by R-Pose" in both.layout.title.text
+    # a partly predicted person keeps its traces; the missing joints say so on hover
+    part = pred.copy()
+    part[0, 3] = np.nan
+    view = frame_figure(frame, part, person=0, max_points=100)
+    assert "error: missing" in view.data[names(view).index("pred joints p0")].text[3]
 
 
 def test_unlabelled_joints_are_left_out_of_the_mpjpe():

@@ -15,7 +15,16 @@ from matplotlib.quiver import Quiver
 from support.frames import stick_frame as demo_frame
 
 from rposelib.errors import ShapeError, ValueRangeError
-from rposelib.skeleton import JOINT_NAMES, LIMB_ARRAY, NUM_JOINTS, NUM_LIMBS, PERSON_COLOURS
+from rposelib.frames import Frame, Person
+from rposelib.skeleton import (
+    JOINT_NAMES,
+    LIMB_ARRAY,
+    NUM_JOINTS,
+    NUM_LIMBS,
+    PERSON_COLOURS,
+    R_HIP,
+    TORSO,
+)
 from rposelib.viz import (
     colourize_depth,
     draw_skeleton_2d,
@@ -24,7 +33,7 @@ from rposelib.viz import (
     plot_heatmaps,
     plot_pafs,
 )
-from rposelib.viz.overlay import resize_maps
+from rposelib.viz.overlay import clip_segments, inside_image, resize_maps
 
 torch.set_num_threads(1)
 
@@ -165,3 +174,104 @@ def test_overlays_agree_with_the_training_targets(frame):
     ax = plot_pafs(pafs[0], depth=frame.depth, limbs=[0])
     (q,) = [c for c in ax.collections if isinstance(c, Quiver)]
     assert len(q.U) > 0 and np.mean(q.V) > 0.9
+
+
+# -- nothing is drawn beyond the image ---------------------------------------------------------
+
+
+def _offsets_of_scatters(ax):
+    """Positions of every scatter collection on ``ax`` (LineCollections excluded)."""
+    return [c.get_offsets() for c in ax.collections if not isinstance(c, LineCollection)]
+
+
+def _half_outside(frame, du: float = 0.0, dv: float = 0.0):
+    """The frame's first person moved by (du, dv) pixels in the image (joints2d only)."""
+    p = frame.people[0]
+    moved = Person(p.joints3d, p.joints2d + np.float32([du, dv]), p.visible, valid=p.valid)
+    return Frame(frame.depth, frame.camera, [moved], frame.meta)
+
+
+def test_clip_segments_cuts_at_the_image_border():
+    shape = (10, 20)  # H, W: the image spans u in [-0.5, 19.5], v in [-0.5, 9.5]
+    segs = np.array(
+        [
+            [[2, 2], [5, 5]],  # inside: unchanged
+            [[-10, 5], [10, 5]],  # enters from the left
+            [[5, 3], [5, 30]],  # leaves at the bottom
+            [[30, 1], [40, 1]],  # outside: dropped
+            [[-5, -5], [25, 15]],  # crosses the whole image
+            [[25, 2], [25, 8]],  # vertical, outside
+        ],
+        np.float32,
+    )
+    out, keep = clip_segments(segs, shape)
+    np.testing.assert_array_equal(keep, [True, True, True, False, True, False])
+    np.testing.assert_allclose(out[0], segs[0])
+    np.testing.assert_allclose(out[1], [[-0.5, 5], [10, 5]])
+    np.testing.assert_allclose(out[2], [[5, 3], [5, 9.5]])
+    assert np.all(inside_image(out.reshape(-1, 2) * (1 - 1e-6) + 1e-7, shape))
+    empty, k = clip_segments(np.zeros((0, 2, 2)), shape)
+    assert empty.shape == (0, 2, 2) and k.shape == (0,)
+
+
+def test_draw_skeleton_skips_and_marks_joints_outside_the_image():
+    _, ax = plt.subplots()
+    shape = (50, 60)
+    j = np.stack([np.linspace(5, 55, NUM_JOINTS), np.full(NUM_JOINTS, 25.0)], 1)
+    j[0] = (-12.0, 25.0)  # left of the image
+    j[1] = (30.0, 80.0)  # below it
+    j[2] = (np.nan, np.nan)  # not detected: neither drawn nor counted
+    n_out = draw_skeleton_2d(ax, j.astype(np.float32), colour=(1, 0, 0), image_shape=shape)
+    assert n_out == 2
+    lines, filled, hollow, *marks = ax.collections
+    assert len(filled.get_offsets()) == NUM_JOINTS - 3 and len(hollow.get_offsets()) == 0
+    assert np.all(inside_image(np.asarray(filled.get_offsets()), shape))
+    # every bone ends on the image
+    segs = np.concatenate(lines.get_segments()) if lines.get_segments() else np.zeros((0, 2))
+    assert np.all(segs[:, 0] >= -0.5 - 1e-4) and np.all(segs[:, 1] <= shape[0] - 0.5 + 1e-4)
+    # one arrow head per joint off the image, on the border
+    pos = np.concatenate([m.get_offsets() for m in marks])
+    assert len(pos) == 2
+    np.testing.assert_allclose(sorted(map(tuple, pos)), [(-0.5, 25.0), (30.0, 49.5)])
+    # without image_shape: drawn where they are (the old behaviour), nothing counted
+    _, ax2 = plt.subplots()
+    assert draw_skeleton_2d(ax2, j.astype(np.float32)) == 0
+    assert len(ax2.collections[1].get_offsets()) == NUM_JOINTS - 1
+
+
+def test_plot_frame_2d_draws_nothing_beyond_the_image(frame):
+    h, w = frame.depth.shape
+    torso_u = frame.people[0].joints2d[TORSO, 0]
+    moved = _half_outside(frame, du=-torso_u)  # the person's left half off the image
+    n_off = int((moved.people[0].joints2d[:, 0] < -0.5).sum())
+    assert 0 < n_off < NUM_JOINTS
+    ax = plot_frame_2d(moved)
+    for offs in _offsets_of_scatters(ax):
+        offs = np.asarray(offs)
+        if len(offs):
+            assert np.all(offs[:, 0] >= -0.5 - 1e-4) and np.all(offs[:, 0] <= w - 0.5 + 1e-4)
+    assert ax.get_xlim() == (-0.5, w - 0.5)
+    labels = ax.get_legend_handles_labels()[1]
+    assert f"{n_off} joints off the image" in labels
+    # without a legend, the title says so
+    ax2 = plot_frame_2d(moved, legend=False, title="t")
+    assert ax2.get_title() == f"t ({n_off} joints off the image)"
+    inside = plot_frame_2d(frame)
+    assert not any("off the image" in s for s in inside.get_legend_handles_labels()[1])
+
+
+def test_synth_show_frame_draws_nothing_beyond_the_image(frame):
+    from rposelib.synth import plots
+
+    h, w = frame.depth.shape
+    hip_v = frame.people[0].joints2d[R_HIP, 1]
+    moved = _half_outside(frame, dv=h - 1 - hip_v)  # the legs below the image
+    n_off = int((moved.people[0].joints2d[:, 1] > h - 0.5).sum())
+    assert 0 < n_off < NUM_JOINTS
+    _, ax = plt.subplots()
+    plots.show_frame(ax, moved, title="t")
+    assert ax.get_title() == f"t ({n_off} joints off the image)"
+    assert ax.get_xlim() == (-0.5, w - 0.5) and ax.get_ylim() == (h - 0.5, -0.5)
+    offs = np.concatenate([np.asarray(o) for o in _offsets_of_scatters(ax) if len(o)])
+    assert np.all(offs[:, 1] <= h - 0.5 + 1e-4)
+    assert plots.draw_skeleton2d(ax, moved.people[0].joints2d, image_shape=(h, w)) == n_off

@@ -21,37 +21,100 @@ def show_depth(ax, depth: np.ndarray, vmax: float = 7.0, cmap: str = "viridis"):
         The matplotlib image (for a colour bar).
     """
 
-    cm = plt.get_cmap(cmap).copy()
-    cm.set_bad("black")
+    cm = plt.get_cmap(cmap).with_extremes(bad="black")
     im = ax.imshow(np.ma.masked_equal(depth, 0.0), cmap=cm, vmin=0.0, vmax=vmax)
     ax.set_xticks([])
     ax.set_yticks([])
     return im
 
 
-def draw_skeleton2d(ax, joints2d: np.ndarray, visible: np.ndarray | None = None, lw: float = 1.5):
+def _off_image_markers(
+    uv: np.ndarray, image_shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Border positions and arrow-head markers for joints outside the image.
+
+    Args:
+        uv: (K, 2) pixels of joints outside the image.
+        image_shape: ``(H, W)``; the image spans ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
+
+    Returns:
+        (K, 2) positions clamped onto the border and (K,) marker codes ``<``, ``>``,
+        ``^``, ``v`` (the side the joint is beyond; ``^`` = above the top row).
+    """
+    h, w = image_shape
+    lo, hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+    beyond = np.concatenate([np.maximum(lo - uv, 0.0), np.maximum(uv - hi, 0.0)], axis=1)
+    codes = np.array(["<", "^", ">", "v"])[np.argmax(beyond, axis=1)]
+    return np.clip(uv, lo, hi), codes
+
+
+def draw_skeleton2d(
+    ax,
+    joints2d: np.ndarray,
+    visible: np.ndarray | None = None,
+    lw: float = 1.5,
+    image_shape: tuple[int, int] | None = None,
+) -> int:
     """Limbs (right warm, left cool) and joints (filled = visible, hollow = not visible).
+
+    With ``image_shape`` nothing is drawn beyond the image: the axes are limited to
+    it (limbs are cut at its border), and a joint that projects outside it is drawn
+    as a white arrow head on the border, pointing towards where it is.
 
     Args:
         ax: matplotlib axes showing the image.
         joints2d: (J, 2) pixels.
         visible: (J,) bool or None (all visible).
+        lw: limb line width, points.
+        image_shape: ``(H, W)`` of the image under the skeleton, or None (draw
+            every joint where it is).
+
+    Returns:
+        The number of joints outside the image (0 without ``image_shape``).
     """
-    vis = np.ones(sk.NUM_JOINTS, bool) if visible is None else np.asarray(visible)
+    uv = np.asarray(joints2d, dtype=np.float64)[:, :2]
+    vis = np.ones(sk.NUM_JOINTS, bool) if visible is None else np.asarray(visible, bool)
+    on = np.ones(sk.NUM_JOINTS, bool)
+    if image_shape is not None:
+        h, w = image_shape
+        on = (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
+        ax.set_xlim(-0.5, w - 0.5)
+        ax.set_ylim(h - 0.5, -0.5)
+        ax.set_autoscale_on(False)
     for li, (a, b) in enumerate(sk.LIMBS):
-        ax.plot(joints2d[[a, b], 0], joints2d[[a, b], 1], "-", color=sk.LIMB_COLOURS[li], lw=lw)
-    ax.scatter(*joints2d[vis].T, s=14, c=sk.JOINT_COLOURS[vis], edgecolors="white", linewidths=0.5)
-    ax.scatter(*joints2d[~vis].T, s=14, facecolors="none", edgecolors="white", linewidths=0.8)
+        ax.plot(uv[[a, b], 0], uv[[a, b], 1], "-", color=sk.LIMB_COLOURS[li], lw=lw)
+    face = on & vis
+    ax.scatter(*uv[face].T, s=14, c=sk.JOINT_COLOURS[face], edgecolors="white", linewidths=0.5)
+    ax.scatter(*uv[on & ~vis].T, s=14, facecolors="none", edgecolors="white", linewidths=0.8)
+    if image_shape is not None and not on.all():
+        pos, codes = _off_image_markers(uv[~on], image_shape)
+        for code in np.unique(codes):
+            sel = codes == code
+            ax.scatter(
+                *pos[sel].T,
+                s=30,
+                marker=str(code),
+                c="white",
+                edgecolors="k",
+                linewidths=0.5,
+                clip_on=False,
+            )
+    return int((~on).sum())
 
 
 def show_frame(ax, frame: Frame, vmax: float = 7.0, title: str | None = None):
-    """Depth image of a frame with every person's 2D skeleton."""
+    """Depth image of a frame with every person's 2D skeleton.
+
+    Joints outside the image are not drawn; a white arrow head on the border
+    points towards each of them, and the title (or an empty one) counts them.
+    """
     im = show_depth(ax, frame.depth, vmax=vmax)
-    H, W = frame.depth.shape
+    outside = 0
     for p in frame.people:
-        draw_skeleton2d(ax, p.joints2d, p.visible)
-    ax.set_xlim(-0.5, W - 0.5)
-    ax.set_ylim(H - 0.5, -0.5)
+        outside += draw_skeleton2d(ax, p.joints2d, p.visible, image_shape=frame.depth.shape)
+    if outside:
+        note = f"{outside} joint{'s' if outside > 1 else ''} off the image"
+        title = note if title is None else f"{title} ({note})"
     if title is not None:
         ax.set_title(title, fontsize=8)
     return im

@@ -15,6 +15,7 @@
 """
 
 from rposelib.viz.browse import (
+    ComparisonCase,
     FrameBrowser,
     PersonError,
     align_predictions,
@@ -22,11 +23,12 @@ from rposelib.viz.browse import (
     compare_variants,
     match_to_gt,
     person_errors,
+    pick_comparison_case,
     take_matched,
     unmatched_rows,
     worst_cases,
 )
-from rposelib.viz.export import export_html
+from rposelib.viz.export import export_html, use_notebook_renderer
 from rposelib.viz.fake import fake_predictions
 from rposelib.viz.overlay import (
     colourize_depth,
@@ -47,6 +49,7 @@ from rposelib.viz.viewer3d import (
 )
 
 __all__ = [
+    "ComparisonCase",
     "FrameBrowser",
     "PersonError",
     "align_predictions",
@@ -68,6 +71,8 @@ __all__ = [
     "unmatched_rows",
     "per_joint_errors_cm",
     "person_errors",
+    "pick_comparison_case",
+    "use_notebook_renderer",
     "plot_frame_2d",
     "plot_heatmaps",
     "plot_pafs",

@@ -1,6 +1,10 @@
 """Browsing many frames: per-person errors, worst cases, sliders and side-by-side variants.
 
-* :func:`person_errors` / :func:`worst_cases` rank (frame, person) pairs by MPJPE.
+* :func:`person_errors` / :func:`worst_cases` rank (frame, person) pairs by MPJPE
+  (people with no prediction at all are *missed*: ``PersonError.found`` is False,
+  and ``worst_cases`` leaves them out unless asked).
+* :func:`pick_comparison_case` picks the person to compare variants on by a
+  stated rule (the median case, or where two variants differ most).
 * :func:`browse_figure` puts several views in one plotly figure with a slider
   (or a dropdown) that switches between them; it needs no Python kernel, so
   it keeps working in exported HTML.
@@ -28,12 +32,20 @@ from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.frames import Frame
 from rposelib.metrics import match_people
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
-from rposelib.viz.viewer3d import _poses, frame_figure, per_joint_errors_cm, scene_layout
+from rposelib.viz.viewer3d import (
+    _poses,
+    frame_figure,
+    joints_box,
+    per_joint_errors_cm,
+    scene_layout,
+)
 
 __all__ = [
     "PersonError",
     "person_errors",
     "worst_cases",
+    "ComparisonCase",
+    "pick_comparison_case",
     "align_predictions",
     "match_to_gt",
     "take_matched",
@@ -66,9 +78,15 @@ class PersonError:
     n_missing: int
 
     @property
+    def found(self) -> bool:
+        """True when at least one labelled joint of this person was predicted."""
+        return bool(np.isfinite(self.mpjpe_cm))
+
+    @property
     def label(self) -> str:
-        """Short text, e.g. ``"f3 p1: 12.4 cm"``."""
-        return f"f{self.frame} p{self.person}: {self.mpjpe_cm:.1f} cm"
+        """Short text, e.g. ``"f3 p1: 12.4 cm"`` (``"f3 p1: missed"`` when not found)."""
+        err = f"{self.mpjpe_cm:.1f} cm" if self.found else "missed"
+        return f"f{self.frame} p{self.person}: {err}"
 
 
 def _check_preds(frames: Sequence[Frame], preds: Sequence[np.ndarray]) -> list[np.ndarray]:
@@ -124,17 +142,23 @@ def worst_cases(
     preds: Sequence[np.ndarray],
     n: int = 5,
     by: str = "mpjpe",
-    include_missing: bool = True,
+    include_missing: bool = False,
 ) -> list[PersonError]:
     """The ``n`` people with the largest error, worst first.
+
+    Missed people (no predicted joint at all) have no error to rank; list them
+    with ``[e for e in person_errors(frames, preds) if not e.found]``.
 
     Args:
         frames: F frames with ground truth.
         preds: F arrays (P_i, J, 3) aligned with the people (NaN: missing).
         n: how many.
         by: ``"mpjpe"`` (mean joint error) or ``"max"`` (largest joint error).
-        include_missing: keep people with no predicted joint at all (their
-            error is ``inf``, so they come first); False drops them.
+        include_missing: also rank missed people (their error is ``inf``, so
+            they come first); by default they are left out.
+
+    Returns:
+        Up to ``n`` :class:`PersonError`, largest error first.
     """
     if n < 0:
         raise ValueRangeError(f"n must be >= 0, got {n}")
@@ -142,9 +166,87 @@ def worst_cases(
         raise ValueRangeError(f"by must be 'mpjpe' or 'max', got {by!r}")
     errs = person_errors(frames, preds)
     if not include_missing:
-        errs = [e for e in errs if np.isfinite(e.mpjpe_cm)]
+        errs = [e for e in errs if e.found]
     key = (lambda e: e.mpjpe_cm) if by == "mpjpe" else (lambda e: e.max_cm)
     return sorted(errs, key=key, reverse=True)[:n]
+
+
+@dataclass(frozen=True)
+class ComparisonCase:
+    """The person :func:`pick_comparison_case` chose.
+
+    Attributes:
+        frame: frame index.
+        person: person index in ``frames[frame].people``.
+        mpjpe_cm: variant name -> that variant's MPJPE for this person, cm.
+        rule: the rule that chose it.
+        n_candidates: how many people every variant found (the pool it chose from).
+    """
+
+    frame: int
+    person: int
+    mpjpe_cm: dict[str, float]
+    rule: str
+    n_candidates: int
+
+
+#: Rules of :func:`pick_comparison_case`.
+COMPARISON_RULES: tuple[str, ...] = ("median", "largest_gap")
+
+
+def pick_comparison_case(
+    frames: Sequence[Frame],
+    variants: Mapping[str, Sequence[np.ndarray]],
+    rule: str = "median",
+) -> ComparisonCase:
+    """Choose the person to show variants side by side on, by a stated rule.
+
+    Only people that every variant found (``PersonError.found``) are candidates.
+
+    * ``"median"``: the candidate whose MPJPE under the *first* variant is the
+      median of the candidates' (the lower middle one for an even count): a
+      typical case, not a hand-picked one.
+    * ``"largest_gap"``: the candidate where the first two variants' MPJPE
+      differ most (either way round).
+
+    Ties go to the earlier (frame, person).
+
+    Args:
+        frames: F frames with ground truth.
+        variants: name -> F arrays (P_i, J, 3) metres aligned with the people.
+        rule: one of :data:`COMPARISON_RULES`.
+
+    Returns:
+        A :class:`ComparisonCase`.
+
+    Raises:
+        ValueRangeError: for an unknown rule, too few variants, or when no
+            person is found by every variant.
+    """
+    if rule not in COMPARISON_RULES:
+        raise ValueRangeError(f"rule must be one of {COMPARISON_RULES}, got {rule!r}")
+    names = list(variants)
+    need = 2 if rule == "largest_gap" else 1
+    if len(names) < need:
+        raise ValueRangeError(f"rule {rule!r} needs at least {need} variant(s), got {names}")
+    errs = {k: person_errors(frames, variants[k]) for k in names}
+    first = errs[names[0]]
+    cands = [i for i in range(len(first)) if all(errs[k][i].found for k in names)]
+    if not cands:
+        raise ValueRangeError(f"no person is found by every variant of {names}; nothing to compare")
+    if rule == "median":
+        ranked = sorted(cands, key=lambda i: (first[i].mpjpe_cm, i))
+        pick = ranked[(len(ranked) - 1) // 2]
+    else:
+        second = errs[names[1]]
+        pick = max(cands, key=lambda i: (abs(first[i].mpjpe_cm - second[i].mpjpe_cm), -i))
+    return ComparisonCase(
+        frame=first[pick].frame,
+        person=first[pick].person,
+        mpjpe_cm={k: errs[k][pick].mpjpe_cm for k in names},
+        rule=rule,
+        n_candidates=len(cands),
+    )
 
 
 def match_to_gt(
@@ -257,14 +359,17 @@ def browse_figure(
             one view per frame with all its people. Pass
             ``[(e.frame, e.person) for e in worst_cases(...)]`` for the worst N.
         control: ``"slider"`` or ``"dropdown"``.
-        pred_label: legend label of the predictions.
+        pred_label: legend label of the predictions: the variant's name (e.g.
+            ``"R-Pose"``), which the legend and hover texts show.
         max_points, voxel_size: point cloud downsampling per view.
         **view_kwargs: passed on to ``frame_figure``.
 
     Returns:
         A ``go.Figure`` with ``layout.sliders`` (or ``layout.updatemenus``) of
         ``len(items)`` steps; ``layout.meta["views"]`` holds the step labels and
-        ``layout.meta["trace_view"]`` the view index of every trace.
+        ``layout.meta["trace_view"]`` the view index of every trace. Each step
+        also sets the scene's axis ranges to its view's (a one-person view is
+        framed on that person, see ``frame_figure``).
     """
     if control not in ("slider", "dropdown"):
         raise ValueRangeError(f"control must be 'slider' or 'dropdown', got {control!r}")
@@ -283,6 +388,7 @@ def browse_figure(
     owner: list[int] = []
     titles: list[str] = []
     labels: list[str] = []
+    scenes: list[dict] = []
     for v, (fi, pi) in enumerate(items):
         f = frame_figure(
             frames[fi],
@@ -297,6 +403,7 @@ def browse_figure(
         owner += [v] * len(f.data)
         titles.append(f"view {v + 1}/{len(items)}: {f.layout.title.text}")
         labels.append(f"f{fi}" + ("" if pi is None else f" p{pi}"))
+        scenes.append(scene_layout(_view_box(f)))
     owner_arr = np.asarray(owner)
     for t, o in zip(traces, owner, strict=True):
         t.visible = bool(o == 0)
@@ -305,13 +412,16 @@ def browse_figure(
         dict(
             label=labels[v],
             method="update",
-            args=[{"visible": (owner_arr == v).tolist()}, {"title.text": titles[v]}],
+            args=[
+                {"visible": (owner_arr == v).tolist()},
+                {"title.text": titles[v], **_scene_relayout(scenes[v])},
+            ],
         )
         for v in range(len(items))
     ]
     fig.update_layout(
         title=dict(text=titles[0], font=dict(size=14)),
-        scene=scene_layout(),
+        scene=scenes[0],
         height=view_kwargs.get("height", 560),
         margin=dict(l=0, r=0, t=40, b=0),
         template="plotly_white",
@@ -338,10 +448,38 @@ def browse_figure(
     return fig
 
 
+def _view_box(fig: go.Figure) -> tuple[np.ndarray, np.ndarray] | None:
+    """The scene box of a ``frame_figure``: its fixed ranges, else its data's extent."""
+    sc = fig.layout.scene
+    axes = (sc.xaxis.range, sc.yaxis.range, sc.zaxis.range)
+    if all(r is not None for r in axes):
+        return np.array([r[0] for r in axes]), np.array([r[1] for r in axes])
+    xyz = [
+        np.stack([np.asarray(t[a], dtype=np.float64) for a in "xyz"], axis=1)
+        for t in fig.data
+        if t.x is not None and len(t.x)
+    ]
+    try:
+        lo, hi = joints_box(*xyz, margin=0.05)
+    except ValueRangeError:  # nothing drawn: let plotly choose
+        return None
+    return lo, hi
+
+
+def _scene_relayout(scene: dict) -> dict[str, Any]:
+    """``Plotly.relayout`` keys that give the scene the ranges of ``scene`` (or autorange)."""
+    if "range" not in scene["xaxis"]:
+        out: dict[str, Any] = {f"scene.{a}axis.autorange": True for a in "xyz"}
+        return out | {"scene.aspectmode": "data"}
+    out = {f"scene.{a}axis.range": scene[f"{a}axis"]["range"] for a in "xyz"}
+    return out | {"scene.aspectmode": "manual", "scene.aspectratio": scene["aspectratio"]}
+
+
 def compare_variants(
     frame: Frame,
     variants: Mapping[str, np.ndarray],
     person: int = 0,
+    lifted: np.ndarray | None = None,
     max_points: int = 3000,
     voxel_size: float = 0.02,
     error_cmax_cm: float = 20.0,
@@ -353,13 +491,18 @@ def compare_variants(
         frame: the frame.
         variants: name -> (P, J, 3) metres predictions aligned with ``frame.people``.
         person: which person to show.
+        lifted: (P, J, 3) metres, the lifted 2D detections aligned with
+            ``frame.people`` (the regressors' common input), drawn in every
+            scene as ``"lifted p<person>"``; or None.
         max_points, voxel_size: point cloud downsampling (cropped around the person).
         error_cmax_cm: error at the red end of the shared colour scale, cm.
         height: figure height, px.
 
     Returns:
         A ``go.Figure`` with one scene per variant (``scene``, ``scene2``, ...),
-        all with the same viewpoint; subplot titles give each variant's MPJPE.
+        all with the same viewpoint and the same axis ranges (framed on the
+        person's ground truth and every variant's prediction); subplot titles
+        give each variant's MPJPE.
     """
     if not variants:
         raise ValueRangeError("compare_variants needs at least one variant")
@@ -384,24 +527,36 @@ def compare_variants(
         ],
         horizontal_spacing=0.02,
     )
-    for c, name in enumerate(names, start=1):
-        view = frame_figure(
+    views = [
+        frame_figure(
             frame,
             variants[name],
             person=person,
+            lifted=lifted,
             pred_label=name,
             max_points=max_points,
             voxel_size=voxel_size,
             error_cmax_cm=error_cmax_cm,
             show_frustum=False,
         )
+        for name in names
+    ]
+    boxes = [b for b in (_view_box(v) for v in views) if b is not None]
+    box = (
+        (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+        if boxes
+        else None
+    )
+    for c, (name, view) in enumerate(zip(names, views, strict=True), start=1):
         for t in view.data:
             if c > 1 and getattr(t.marker, "showscale", None):
                 t.marker.showscale = False
-            if c > 1 and not t.name.startswith(name):
-                t.showlegend = False  # the cloud and GT are in the first scene's legend
+            if not t.name.startswith(name):
+                t.legendgroup = t.legendgroup or t.name  # one legend entry hides it everywhere
+                if c > 1:
+                    t.showlegend = False  # the cloud and GT are in the first scene's legend
             fig.add_trace(t, row=1, col=c)
-    scene = scene_layout()
+    scene = scene_layout(box)
     fig.update_layout(
         {("scene" if c == 1 else f"scene{c}"): scene for c in range(1, n + 1)},
         height=height,
@@ -416,9 +571,10 @@ def compare_variants(
 def _display_output(fig: go.Figure) -> dict[str, Any]:
     """``fig`` as one ``display_data`` entry of an ipywidgets ``Output.outputs`` tuple.
 
-    The MIME bundle of plotly's default renderer (``"jupyterlab"`` in the
-    notebooks); plotly's own JSON MIME type where that renderer has none (e.g.
-    ``"browser"``), so the panel never ends up empty.
+    The MIME bundle of plotly's default renderer (in the notebooks the one
+    :func:`rposelib.viz.export.use_notebook_renderer` sets: plotly's JSON MIME
+    type plus offline HTML); plotly's own JSON MIME type where that renderer has
+    none (e.g. ``"browser"``), so the panel never ends up empty.
     """
 
     data = fig._repr_mimebundle_()
@@ -454,7 +610,7 @@ class FrameBrowser:
         variants: Mapping[str, Sequence[np.ndarray]] | None = None,
         **view_kwargs,
     ) -> None:
-        import ipywidgets as w
+        import ipywidgets as w  # on use: it loads the Jupyter widget machinery
 
         if not frames:
             raise ValueRangeError("FrameBrowser needs at least one frame")

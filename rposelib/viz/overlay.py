@@ -29,6 +29,8 @@ from rposelib.skeleton import PERSON_COLOURS as _PERSON_COLOURS
 __all__ = [
     "colourize_depth",
     "draw_skeleton_2d",
+    "inside_image",
+    "clip_segments",
     "plot_frame_2d",
     "resize_maps",
     "heatmap_overlay",
@@ -81,6 +83,87 @@ def _rgb(c) -> tuple[float, float, float]:
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
+def inside_image(uv: np.ndarray, image_shape: tuple[int, int]) -> np.ndarray:
+    """Which pixel positions lie on the image (pixel centres at integers).
+
+    Args:
+        uv: (..., 2) pixels ``u, v``.
+        image_shape: ``(H, W)`` of the image.
+
+    Returns:
+        (...,) bool, ``-0.5 <= u <= W - 0.5`` and ``-0.5 <= v <= H - 0.5`` (NaN is outside).
+    """
+    a = np.asarray(uv, dtype=np.float64)
+    h, w = image_shape
+    with np.errstate(invalid="ignore"):
+        return (
+            (a[..., 0] >= -0.5)
+            & (a[..., 0] <= w - 0.5)
+            & (a[..., 1] >= -0.5)
+            & (a[..., 1] <= h - 0.5)
+        )
+
+
+def clip_segments(
+    segments: np.ndarray, image_shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Clip 2D segments to the image rectangle (Liang-Barsky, vectorised).
+
+    Args:
+        segments: (S, 2, 2) pixels, ``segments[s] = [(u0, v0), (u1, v1)]``.
+        image_shape: ``(H, W)``; the rectangle is ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
+
+    Returns:
+        clipped: (S', 2, 2) the parts of the segments that lie on the image.
+        keep: (S,) bool, which input segments have a part on the image (``clipped``
+            holds those, in order).
+    """
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+    h, w = image_shape
+    p0, d = seg[:, 0], seg[:, 1] - seg[:, 0]
+    lo = np.array([-0.5, -0.5])
+    hi = np.array([w - 0.5, h - 0.5])
+    t0 = np.zeros(len(seg))
+    t1 = np.ones(len(seg))
+    keep = np.ones(len(seg), bool)
+    for k in range(2):  # u, then v: enter / leave parameters of the slab lo <= p <= hi
+        dk = d[:, k]
+        flat = dk == 0
+        keep &= ~flat | ((p0[:, k] >= lo[k]) & (p0[:, k] <= hi[k]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo[k] - p0[:, k]) / dk
+            tb = (hi[k] - p0[:, k]) / dk
+        enter = np.where(flat, 0.0, np.minimum(ta, tb))
+        leave = np.where(flat, 1.0, np.maximum(ta, tb))
+        t0 = np.maximum(t0, enter)
+        t1 = np.minimum(t1, leave)
+    keep &= t0 <= t1
+    out = np.stack([p0 + t0[:, None] * d, p0 + t1[:, None] * d], axis=1)[keep]
+    return out.astype(np.float32), keep
+
+
+def _edge_markers(uv: np.ndarray, image_shape: tuple[int, int]) -> tuple[np.ndarray, list[str]]:
+    """Border positions and arrow-head markers pointing to joints off the image.
+
+    Args:
+        uv: (K, 2) pixels of joints outside the image.
+        image_shape: ``(H, W)``.
+
+    Returns:
+        (K, 2) positions clamped onto the image border, and K marker codes
+        (``"<"``, ``">"``, ``"^"``, ``"v"``: the side the joint is beyond; up is
+        the top row of the image).
+    """
+    h, w = image_shape
+    lo = np.array([-0.5, -0.5])
+    hi = np.array([w - 0.5, h - 0.5])
+    pos = np.clip(uv, lo, hi)
+    over = np.maximum(lo - uv, 0.0), np.maximum(uv - hi, 0.0)  # how far beyond each side
+    beyond = np.stack([over[0][:, 0], over[1][:, 0], over[0][:, 1], over[1][:, 1]], axis=1)
+    codes = np.array(["<", ">", "^", "v"])[np.argmax(beyond, axis=1)]
+    return pos, [str(c) for c in codes]
+
+
 def draw_skeleton_2d(
     ax: plt.Axes,
     joints2d: np.ndarray,
@@ -90,8 +173,14 @@ def draw_skeleton_2d(
     linestyle: str = "-",
     linewidth: float = 2.0,
     markersize: float = 18.0,
-) -> None:
+    image_shape: tuple[int, int] | None = None,
+    mark_outside: bool = True,
+) -> int:
     """Draw one skeleton on ``ax`` (image coordinates).
+
+    With ``image_shape`` nothing is drawn beyond the image: a joint that projects
+    outside it is not drawn as a joint, its limbs are cut at the image border, and
+    (with ``mark_outside``) a small arrow head on the border points towards it.
 
     Args:
         ax: matplotlib axes showing the frame.
@@ -103,6 +192,13 @@ def draw_skeleton_2d(
         linestyle: bone line style (``"-"`` for GT, ``"--"`` for predictions).
         linewidth: bone width, points.
         markersize: joint marker area, points².
+        image_shape: ``(H, W)`` of the image under the skeleton, or None (draw
+            everything where it is, as before).
+        mark_outside: draw the border arrow heads for joints outside the image.
+
+    Returns:
+        The number of (detected) joints outside the image, not drawn as joints
+        (0 without ``image_shape``).
     """
     j = np.asarray(joints2d, dtype=np.float32)
     if j.shape not in ((NUM_JOINTS, 2), (NUM_JOINTS, 3)):
@@ -116,13 +212,33 @@ def draw_skeleton_2d(
     col = _rgb(colour)
     both = ok[LIMB_ARRAY[:, 0]] & ok[LIMB_ARRAY[:, 1]]
     segs = np.stack([j[LIMB_ARRAY[:, 0], :2], j[LIMB_ARRAY[:, 1], :2]], axis=1)[both]
+    on_image = ok.copy()
+    if image_shape is not None:
+        segs, _ = clip_segments(segs, image_shape)
+        on_image &= inside_image(j[:, :2], image_shape)
     ax.add_collection(
         LineCollection(segs, colors=[col], linewidths=linewidth, linestyles=linestyle, label=label)
     )
-    filled = ok & vis
-    hollow = ok & ~vis
+    filled = on_image & vis
+    hollow = on_image & ~vis
     ax.scatter(j[filled, 0], j[filled, 1], s=markersize, c=[col], edgecolors="k", linewidths=0.5)
     ax.scatter(j[hollow, 0], j[hollow, 1], s=markersize, facecolors="none", edgecolors=[col])
+    off = ok & ~on_image
+    if mark_outside and off.any() and image_shape is not None:
+        pos, codes = _edge_markers(j[off, :2].astype(np.float64), image_shape)
+        for code in sorted(set(codes)):
+            sel = np.asarray(codes) == code
+            ax.scatter(
+                pos[sel, 0],
+                pos[sel, 1],
+                s=markersize * 1.5,
+                marker=code,
+                c=[col],
+                edgecolors="k",
+                linewidths=0.5,
+                clip_on=False,
+            )
+    return int(off.sum())
 
 
 def plot_frame_2d(
@@ -135,6 +251,11 @@ def plot_frame_2d(
     legend: bool = True,
 ) -> plt.Axes:
     """A depth frame with every person's skeleton in its own colour.
+
+    Nothing is drawn beyond the image: joints that project outside it are shown
+    as arrow heads on the border (see :func:`draw_skeleton_2d`), counted in the
+    legend (or, with ``legend=False``, in the title). Ground-truth joints without
+    a label (``Person.valid`` False) are not drawn.
 
     Args:
         frame: the frame (depth, people).
@@ -152,10 +273,15 @@ def plot_frame_2d(
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 6 * frame.depth.shape[0] / frame.depth.shape[1]))
     ax.imshow(colourize_depth(frame.depth, cmap=cmap), interpolation="nearest")
+    shape = frame.depth.shape
+    outside = 0
     if show_gt:
         for i, p in enumerate(frame.people):
             c = _PERSON_COLOURS[i % len(_PERSON_COLOURS)]
-            draw_skeleton_2d(ax, p.joints2d, p.visible & p.valid, c, label=f"GT p{i}")
+            j = np.where(p.valid[:, None], p.joints2d, np.nan)  # unlabelled joints: not drawn
+            outside += draw_skeleton_2d(
+                ax, j, p.visible & p.valid, c, label=f"GT p{i}", image_shape=shape
+            )
     if pred2d is not None:
         pr = np.asarray(pred2d, dtype=np.float32)
         if pr.ndim != 3 or pr.shape[1] != NUM_JOINTS or pr.shape[2] not in (2, 3):
@@ -164,8 +290,15 @@ def plot_frame_2d(
             )
         for i, p in enumerate(pr):
             c = _PERSON_COLOURS[i % len(_PERSON_COLOURS)]
-            draw_skeleton_2d(ax, p, None, c, label=f"pred {i}", linestyle="--", linewidth=1.5)
-    h, w = frame.depth.shape
+            outside += draw_skeleton_2d(
+                ax, p, None, c, label=f"pred {i}", linestyle="--", linewidth=1.5, image_shape=shape
+            )
+    note = f"{outside} joint{'s' if outside != 1 else ''} off the image"
+    if outside and legend:  # a legend entry for the border arrow heads, with the count
+        ax.scatter([], [], marker=">", c="w", edgecolors="k", label=note)
+    elif outside:
+        title = note if title is None else f"{title} ({note})"
+    h, w = shape
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.set_axis_off()

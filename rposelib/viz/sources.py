@@ -4,9 +4,9 @@
   (``data/synth/<preset>_test``) when it is there, else freshly generated
   synthetic frames (:func:`rposelib.synth.generate`).
 * :func:`pipeline_predictions` — the trained pipeline's people, aligned with
-  the ground truth, when :mod:`rposelib.pipeline` imports and its shipped
-  checkpoints exist; otherwise ``None`` plus the reason, so a notebook can
-  fall back to :func:`rposelib.viz.fake.fake_predictions` and say so.
+  the ground truth, when its shipped checkpoints exist; otherwise ``None``
+  plus the reason, so a notebook can fall back to
+  :func:`rposelib.viz.fake.fake_predictions` and say so.
 """
 
 from __future__ import annotations
@@ -16,8 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rposelib.datasets.shards import load_tiny
 from rposelib.errors import ValueRangeError
 from rposelib.frames import Frame
+from rposelib.pipeline import Pipeline, default_paths
 from rposelib.synth import generate
 from rposelib.viz.browse import match_to_gt, take_matched, unmatched_rows
 
@@ -39,8 +41,6 @@ def load_test_frames(preset: str, n_frames: int, seed: int = 0) -> tuple[list[Fr
     if n_frames < 1:
         raise ValueRangeError(f"n_frames must be >= 1, got {n_frames}")
     try:
-        from rposelib.datasets.shards import load_tiny
-
         frames = load_tiny(f"{preset}_test")[:n_frames]
         if frames:
             return frames, f"tiny test set {preset}_test (first {len(frames)} frames)"
@@ -82,13 +82,9 @@ def pipeline_predictions(
         gate: matching gate, metres (see :func:`rposelib.viz.browse.align_predictions`).
 
     Returns:
-        ``(predictions, message)``: ``predictions`` is None when the pipeline
-        module or one of its checkpoints is missing, and ``message`` says which.
+        ``(predictions, message)``: ``predictions`` is None when one of the
+        pipeline's checkpoints is missing, and ``message`` says which.
     """
-    try:
-        from rposelib.pipeline import Pipeline, default_paths
-    except Exception as e:  # noqa: BLE001
-        return None, f"rposelib.pipeline is not available ({type(e).__name__}: {e})"
     try:
         paths = default_paths(setting, variant)
     except Exception as e:  # noqa: BLE001

@@ -14,9 +14,19 @@ Trace names are stable so that tests and notebooks can find them:
 ``"point cloud"``, ``"frustum"``, ``"GT bones p0"``, ``"GT joints p0"``,
 ``"<label> bones p0"``, ``"<label> joints p0"``, ``"lifted p0"``, and for
 predicted people matched to no one ``"false det bones q0"``, ``"false det joints q0"``.
+A person with no prediction at all (missed) gets no prediction traces, so the
+legend lists only what is drawn; the title says how many people were not found.
+
+Open3D is imported lazily (:func:`depth_point_cloud`), after
+``OPEN3D_DISABLE_WEB_VISUALIZER`` is set (unless the user set it), so that
+importing it inside a Jupyter kernel does not start its WebRTC visualiser and
+print its banner.
 """
 
 from __future__ import annotations
+
+import os
+from types import ModuleType
 
 import numpy as np
 import plotly.graph_objects as go
@@ -36,6 +46,7 @@ __all__ = [
     "lifted_trace",
     "frame_figure",
     "scene_layout",
+    "joints_box",
     "figure_nbytes",
     "person_colour",
 ]
@@ -46,6 +57,14 @@ ERROR_COLORSCALE: list[list] = [
     [0.5, "rgb(254,224,139)"],
     [1.0, "rgb(215,48,39)"],
 ]
+
+
+def _open3d() -> ModuleType:
+    """Import Open3D with its Jupyter web visualiser off (no WebRTC banner in notebooks)."""
+    os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
+    import open3d  # on use, after the switch above: a large library for one filter
+
+    return open3d
 
 
 def person_colour(index: int, alpha: float = 1.0) -> str:
@@ -99,8 +118,7 @@ def depth_point_cloud(
     if voxel_size and len(pts):
         if voxel_size < 0:
             raise ValueRangeError(f"voxel_size must be >= 0 metres, got {voxel_size}")
-        import open3d as o3d
-
+        o3d = _open3d()
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
         pts = np.asarray(pcd.voxel_down_sample(float(voxel_size)).points, dtype=np.float32)
     if max_points is not None and len(pts) > max_points:
@@ -292,9 +310,20 @@ def lifted_trace(points: np.ndarray, person: int = 0) -> go.Scatter3d:
     )
 
 
-def scene_layout() -> dict:
-    """Scene settings for the camera frame: y points down, so ``up`` is -y and the
-    view looks along +z from behind (and a little above) the camera."""
+def scene_layout(box: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+    """Scene settings for the camera frame.
+
+    y points down, so ``up`` is -y and the view looks along +z from behind (and
+    a little above) the camera.
+
+    Args:
+        box: ``(lo, hi)``, two (3,) arrays in metres: fix the axis ranges to this
+            box (what lies outside is clipped) with true proportions; None lets
+            plotly fit the ranges to all the data.
+
+    Returns:
+        A dict for ``fig.update_layout(scene=...)``.
+    """
     scene = dict(
         xaxis=dict(title=dict(text="x (m)")),
         yaxis=dict(title=dict(text="y (m)")),
@@ -302,7 +331,38 @@ def scene_layout() -> dict:
         aspectmode="data",
         camera=dict(up=dict(x=0, y=-1, z=0), eye=dict(x=0.3, y=-0.45, z=-1.25)),
     )
+    if box is not None:
+        lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in box)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+            raise ValueRangeError(f"box must hold finite lo < hi per axis, got lo={lo}, hi={hi}")
+        ext = hi - lo
+        ratio = ext / ext.max()
+        for axis, a, b in zip("xyz", lo, hi, strict=True):
+            scene[f"{axis}axis"]["range"] = [round(float(a), 4), round(float(b), 4)]
+        scene["aspectmode"] = "manual"
+        scene["aspectratio"] = {k: round(float(r), 4) for k, r in zip("xyz", ratio, strict=True)}
     return scene
+
+
+def joints_box(*joints: np.ndarray | None, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box of the finite points among the given arrays, grown by ``margin``.
+
+    Args:
+        *joints: arrays (..., 3) metres (None and NaN entries are ignored).
+        margin: metres added on every side.
+
+    Returns:
+        ``(lo, hi)``, two (3,) float64 arrays, metres.
+
+    Raises:
+        ValueRangeError: when no array holds a finite point.
+    """
+    pts = [np.asarray(j, dtype=np.float64).reshape(-1, 3) for j in joints if j is not None]
+    pts = [p[np.all(np.isfinite(p), axis=1)] for p in pts]
+    allp = np.concatenate(pts) if pts else np.zeros((0, 3))
+    if not len(allp):
+        raise ValueRangeError("joints_box got no finite point")
+    return allp.min(0) - margin, allp.max(0) + margin
 
 
 def frame_figure(
@@ -314,16 +374,25 @@ def frame_figure(
     pred_label: str = "pred",
     show_gt: bool = True,
     show_points: bool = True,
-    show_frustum: bool = True,
+    show_frustum: bool | None = None,
     voxel_size: float = 0.03,
     max_points: int | None = 6000,
     error_cmax_cm: float = 20.0,
     crop_margin: float | None = 0.5,
+    fit_margin: float | None = 0.3,
     frustum_depth: float = 0.5,
     title: str | None = None,
     height: int = 520,
 ) -> go.Figure:
     """One depth frame in 3D: point cloud, GT and predicted skeletons, frustum.
+
+    A view of one person (``person`` given, or a frame that holds one person) is
+    framed on that person: the scene's axis ranges are the box around their
+    ground truth, prediction, lifted points (and false detections, drawn in the
+    all-people view) plus ``fit_margin`` (the cloud
+    beyond is clipped), and the camera frustum, which would otherwise stretch
+    the scene to the camera and shrink the person, is left out unless
+    ``show_frustum=True``.
 
     Args:
         frame: the frame (its depth, camera and ground-truth people).
@@ -335,12 +404,16 @@ def frame_figure(
         false_detections: (Q, J, 3) metres, predicted people matched to no one
             (drawn grey as ``"false det bones q<k>"`` / ``"false det joints q<k>"``
             in the all-people view), or None.
-        pred_label: legend label of the predictions.
-        show_gt, show_points, show_frustum: which layers to draw.
+        pred_label: legend label of the predictions (the variant's name, e.g. ``"R-Pose"``).
+        show_gt, show_points: which layers to draw.
+        show_frustum: draw the camera frustum (None: only in views of several people).
         voxel_size, max_points: point cloud downsampling (see :func:`depth_point_cloud`).
         error_cmax_cm: error at the red end of the colour scale, cm.
         crop_margin: keep only cloud points within this many metres of the
             bounding box of the people shown (None: the whole cloud).
+        fit_margin: in a one-person view, metres of margin around the person's
+            skeletons that the scene shows (None: plotly fits all the data,
+            frustum included).
         frustum_depth: depth of the frustum's far rectangle, metres.
         title: figure title.
         height: figure height, px.
@@ -364,14 +437,19 @@ def frame_figure(
             raise ShapeError(f"lifted has {len(lifted)} people but the frame has {n}")
     if person is not None and not 0 <= person < n:
         raise ValueRangeError(f"person {person} out of range; the frame has {n} people")
-    people = range(n) if person is None else [person]
+    people = list(range(n)) if person is None else [person]
+    single = people[0] if len(people) == 1 else None  # the one person this view shows
+    if show_frustum is None:
+        show_frustum = single is None
+    # (P,) bool: people with at least one predicted joint (a missed person gets no traces)
+    found = np.ones(n, bool) if pred is None else np.any(np.isfinite(pred), axis=(1, 2))
 
     traces: list[go.Scatter3d] = []
     if show_points:
         pts = depth_point_cloud(frame.depth, frame.camera, voxel_size, None, None)
         if n and crop_margin is not None and len(pts):
-            box = gt[list(people)].reshape(-1, 3)
-            lo, hi = box.min(0) - crop_margin, box.max(0) + crop_margin
+            shown = gt[people].reshape(-1, 3)
+            lo, hi = shown.min(0) - crop_margin, shown.max(0) + crop_margin
             pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
         if max_points is not None and len(pts) > max_points:
             keep = np.random.default_rng(0).choice(len(pts), size=max_points, replace=False)
@@ -384,7 +462,7 @@ def frame_figure(
     for i in people:
         if show_gt:
             traces += skeleton_traces(gt[i], "GT", i, valid=valid[i], marker_size=2.5)
-        if pred is not None:
+        if pred is not None and found[i]:
             traces += skeleton_traces(
                 pred[i],
                 pred_label,
@@ -397,7 +475,7 @@ def frame_figure(
                 show_colorbar=first_colourbar,
             )
             first_colourbar = False
-        if lifted is not None:
+        if lifted is not None and np.any(np.isfinite(lifted[i])):
             traces.append(lifted_trace(lifted[i], i))
     if false_detections is not None and person is None and np.size(false_detections):
         for k, q in enumerate(_poses(false_detections, "false_detections")):
@@ -410,11 +488,24 @@ def frame_figure(
     fig = go.Figure(traces)
     if title is None:  # MPJPE over labelled joints, as rposelib.viz.browse.person_errors
         title = _default_title(
-            frame, person, None if errors is None else np.where(valid, errors, np.nan)
+            frame,
+            person,
+            None if errors is None else np.where(valid, errors, np.nan),
+            None if pred is None else found,
+            pred_label,
+        )
+    box = None
+    if single is not None and fit_margin is not None:
+        box = joints_box(
+            gt[single],
+            None if pred is None else pred[single],
+            None if lifted is None else lifted[single],
+            None if person is not None else false_detections,  # drawn only with everyone
+            margin=fit_margin,
         )
     fig.update_layout(
         title=dict(text=title, font=dict(size=14)),
-        scene=scene_layout(),
+        scene=scene_layout(box),
         height=height,
         margin=dict(l=0, r=0, t=40, b=0),
         legend=dict(itemsizing="constant", orientation="h", y=0.0, x=0.0, yanchor="top"),
@@ -423,7 +514,13 @@ def frame_figure(
     return fig
 
 
-def _default_title(frame: Frame, person: int | None, errors: np.ndarray | None) -> str:
+def _default_title(
+    frame: Frame,
+    person: int | None,
+    errors: np.ndarray | None,
+    found: np.ndarray | None = None,
+    pred_label: str = "pred",
+) -> str:
     meta = frame.meta
     name = meta.get("frame_id", meta.get("id", ""))
     if name == "" and "index" in meta:
@@ -434,6 +531,11 @@ def _default_title(frame: Frame, person: int | None, errors: np.ndarray | None) 
         sel = errors if person is None else errors[person : person + 1]
         if np.any(np.isfinite(sel)):
             t += f" — MPJPE {float(np.nanmean(sel)):.1f} cm"
+    if found is not None and len(found):
+        if person is not None and not found[person]:
+            t += f" — not found by {pred_label}"
+        elif person is None and not found.all():
+            t += f" — {int((~found).sum())} of {len(found)} not found by {pred_label}"
     return t
 
 
