@@ -31,8 +31,8 @@ def style_axes_3d(ax, nbins: int = 4, fontsize: float = 7.0) -> None:
         axis.set_major_locator(MaxNLocator(nbins=nbins, min_n_ticks=2))
         axis.label.set_fontsize(fontsize + 1)
         axis.labelpad = 2
-    ax.tick_params(axis="both", which="major", labelsize=fontsize, pad=0)
-    ax.tick_params(axis="z", which="major", labelsize=fontsize, pad=1)
+    ax.tick_params(axis="both", which="major", labelsize=fontsize, pad=1)
+    ax.tick_params(axis="z", which="major", labelsize=fontsize, pad=4)
 
 
 def plot_pose_3d(
