@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR
@@ -378,6 +379,8 @@ def evaluate_pipeline(
     batch_size: int = 8,
     threshold: float = 0.10,
     gate: float = 0.5,
+    progress: bool = False,
+    desc: str | None = None,
 ) -> PipelineEvaluation:
     """Run ``pipeline`` on frames with ground truth and score it (multi-person protocol).
 
@@ -387,15 +390,25 @@ def evaluate_pipeline(
         batch_size: frames per :meth:`Pipeline.run` call.
         threshold: AP distance, metres.
         gate: person-matching gate, metres.
+        progress: show a progress bar over the frames.
+        desc: the bar's label (default ``"evaluate <variant>"``).
     """
-
     results: list[FrameResult] = []
     timings = dict.fromkeys(STAGES, 0.0)
+    bar = tqdm(
+        total=len(frames),
+        desc=desc or f"evaluate {pipeline.variant}",
+        unit="frame",
+        disable=not progress,
+        leave=False,
+    )
     for s in range(0, len(frames), batch_size):
         chunk = frames[s : s + batch_size]
         results.extend(pipeline.run([f.depth for f in chunk], chunk[0].camera))
         for k in STAGES:
             timings[k] += pipeline.last_timings[k]
+        bar.update(len(chunk))
+    bar.close()
     err, val, match, rep = frame_errors(
         [r.joints3d() for r in results],
         [f.joints3d() for f in frames],

@@ -13,9 +13,9 @@ from rposelib.metrics.pose2d import (
     bbox_heights,
     evaluate_2d,
     match_people_2d,
-    plot_precision_recall,
 )
 from rposelib.skeleton import NUM_JOINTS
+from rposelib.viz.charts import plot_precision_recall
 
 BODY = np.array(
     [

@@ -5,9 +5,10 @@ import json
 import numpy as np
 
 from rposelib.cli import main
-from rposelib.experiments.study import format_summary, plot_parts, summarize_frames
+from rposelib.experiments.study import format_summary, summarize_frames
 from rposelib.metrics import evaluate_poses
 from rposelib.synth import generate
+from rposelib.viz.charts import plot_parts
 
 
 def test_summary_of_frames():

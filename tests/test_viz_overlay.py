@@ -261,7 +261,7 @@ def test_plot_frame_2d_draws_nothing_beyond_the_image(frame):
 
 
 def test_synth_show_frame_draws_nothing_beyond_the_image(frame):
-    from rposelib.synth import plots
+    from rposelib.viz import frame_plots as plots
 
     h, w = frame.depth.shape
     hip_v = frame.people[0].joints2d[R_HIP, 1]

@@ -16,7 +16,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from rposelib.experiments.costs import cost_per_people, format_cost_table, plot_cost
+from rposelib.experiments.costs import cost_per_people, format_cost_table
+from rposelib.viz.charts import plot_cost
 
 # the names notebook 05 and earlier scripts use
 format_table = format_cost_table

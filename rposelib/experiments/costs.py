@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import time
 
-import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from rposelib.pipeline import STAGES, Pipeline
 from rposelib.synth import generate
@@ -22,7 +22,6 @@ __all__ = [
     "cnn_fps",
     "cost_per_people",
     "format_cost_table",
-    "plot_cost",
 ]
 
 #: Table 1 of the paper (GTX 1050, ITOP): parameters, frames/s and F-score per CNN.
@@ -59,6 +58,7 @@ def cost_per_people(
     seed: int = 11,
     threads: int = 2,
     pipeline: Pipeline | None = None,
+    progress: bool = False,
 ) -> list[dict]:
     """Per-stage milliseconds per frame for frames holding each number of people.
 
@@ -69,6 +69,7 @@ def cost_per_people(
         seed: synthetic scene seed.
         threads: torch threads.
         pipeline: the pipeline to time (default: the shipped panoptic one of ``variant``).
+        progress: show a progress bar over the people counts.
 
     Returns:
         One dict per count: ``people`` (asked), ``found`` (mean people the
@@ -79,7 +80,7 @@ def cost_per_people(
     torch.set_num_threads(threads)
     pipe = pipeline or Pipeline.from_pretrained(variant, setting="panoptic")
     rows = []
-    for n in counts:
+    for n in tqdm(counts, desc="people per frame", disable=not progress, leave=False):
         frames = generate("panoptic", frames_per_count, seed + n, people=(n, n))
         cam = frames[0].camera
         pipe(frames[0].depth, cam)  # warm-up
@@ -117,23 +118,3 @@ def format_cost_table(rows: list[dict]) -> str:
         for r in rows
     )
     return head + body
-
-
-def plot_cost(rows: list[dict], path: str | None = None) -> plt.Figure:
-    """Stacked bars of the per-stage time against the number of people."""
-
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    x = np.array([r["people"] for r in rows])
-    bottom = np.zeros(len(rows))
-    for stage, colour in zip(STAGES, ("#4c72b0", "#55a868", "#c44e52", "#8172b2"), strict=True):
-        h = np.array([r[stage] for r in rows])
-        ax.bar(x, h, bottom=bottom, color=colour, label=stage)
-        bottom += h
-    ax.set_xlabel("people in the frame")
-    ax.set_ylabel("ms per frame (CPU, batch 1)")
-    ax.set_title("Pipeline cost per stage against the number of people")
-    ax.legend()
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig

@@ -48,7 +48,6 @@ from rposelib.experiments.costs import (
     cnn_fps,
     cost_per_people,
     format_cost_table,
-    plot_cost,
 )
 from rposelib.experiments.detectors import train_detector
 from rposelib.experiments.notebooks import execute_notebooks
@@ -70,8 +69,8 @@ from rposelib.pose3d.train import (
     variant_tables,
     with_overrides,
 )
-from rposelib.skeleton import BODY_PART_NAMES
 from rposelib.synth import generate
+from rposelib.viz.charts import plot_cost, plot_parts
 
 TINY_SETS = ("itop_train", "itop_test", "panoptic_train", "panoptic_test")
 SETTINGS = ("itop", "panoptic")
@@ -359,38 +358,6 @@ def shipped_tables(setting: str, exp: Any) -> dict | None:
 
 
 # -- figures ------------------------------------------------------------------------------------
-
-
-def plot_parts(tables: dict, title: str, path: Path | None = None, metric: str = "ap", ax=None):
-    """Per-part bars of every method (AP@10cm in % or MPJPE in cm); returns the figure.
-
-    Args:
-        tables: method name -> :class:`rposelib.metrics.PartTable`.
-        title: the axes title.
-        path: also save the figure there (PNG).
-        metric: ``"ap"`` or ``"mpjpe"``.
-        ax: draw into these axes (default: a new figure).
-    """
-
-    fig, ax = (ax.figure, ax) if ax is not None else plt.subplots(figsize=(9, 3.6))
-    n = len(tables)
-    w = 0.8 / max(n, 1)
-    x = np.arange(len(BODY_PART_NAMES))
-    for i, (name, t) in enumerate(tables.items()):
-        parts = t.ap_parts() if metric == "ap" else t.mpjpe_parts()
-        ax.bar(x + (i - (n - 1) / 2) * w, [parts[p] for p in BODY_PART_NAMES], w, label=name)
-    ax.set_xticks(x, BODY_PART_NAMES)
-    if metric == "ap":
-        ax.set_ylabel("AP@10cm (%)")
-        ax.set_ylim(0, 100)
-    else:
-        ax.set_ylabel("MPJPE (cm)")
-    ax.set_title(title)
-    ax.legend(fontsize=8, ncol=n)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
 
 
 # -- the whole study ----------------------------------------------------------------------------

@@ -163,14 +163,13 @@ def synth_lifted_sets(
     if not todo:
         return out
     parts: dict[str, list[LiftedSet]] = {m: [] for m in todo}
-    n_chunks = (n_frames + chunk - 1) // chunk
-    chunks = tqdm(
-        synth_chunks(preset, n_frames, seed, chunk),
-        total=n_chunks,
+    bar = tqdm(
+        total=n_frames,
         desc=f"{preset} pairs {'+'.join(todo)}",
+        unit="frame",
         disable=not progress,
     )
-    for frames in chunks:
+    for frames in synth_chunks(preset, n_frames, seed, chunk):
         kps = source(frames)
         for m in todo:
             parts[m].append(
@@ -178,6 +177,8 @@ def synth_lifted_sets(
                     frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
                 )
             )
+        bar.update(len(frames))
+    bar.close()
     for m in todo:
         ls = LiftedSet.concatenate(parts[m])
         ls.info["key"] = {"version": PAIRS_VERSION, **base, "mode": m}

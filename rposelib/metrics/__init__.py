@@ -11,7 +11,6 @@ from rposelib.metrics.pose2d import (
     evaluate_2d,
     evaluate_2d_frames,
     match_people_2d,
-    plot_precision_recall,
 )
 from rposelib.metrics.pose3d import (
     Matching,
@@ -33,7 +32,6 @@ __all__ = [
     "evaluate_2d",
     "evaluate_2d_frames",
     "match_people_2d",
-    "plot_precision_recall",
     "Matching",
     "MultiPersonReport",
     "PartTable",

@@ -36,7 +36,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
@@ -51,7 +50,6 @@ __all__ = [
     "match_people_2d",
     "evaluate_2d",
     "evaluate_2d_frames",
-    "plot_precision_recall",
 ]
 
 #: Radii of the protocol, fractions of the ground-truth bounding-box height.
@@ -332,29 +330,3 @@ def evaluate_2d_frames(
     masks = [label_mask(f, label) for f in frames]
     heights = [bbox_heights(f.joints2d(), f.valid()) for f in frames]
     return evaluate_2d(preds, gts, masks, heights=heights, **kwargs)
-
-
-def plot_precision_recall(reports: dict[str, Pose2DReport], ax: Any = None) -> Any:
-    """Precision/recall curves (swept over the score threshold), one per report.
-
-    Args:
-        reports: name -> :class:`Pose2DReport`.
-        ax: matplotlib axes (default: a new figure).
-
-    Returns:
-        The axes; the best point (maximum F) of each curve is marked.
-    """
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(4.5, 4))
-    for name, rep in reports.items():
-        (line,) = ax.plot(rep.recall, rep.precision, label=f"{name} (max F {rep.max_fscore:.3f})")
-        i = int(np.argmax(rep.fscore))
-        ax.plot(rep.recall[i], rep.precision[i], "o", color=line.get_color())
-    ax.set_xlabel("recall")
-    ax.set_ylabel("precision")
-    ax.set_xlim(0, 1.02)
-    ax.set_ylim(0, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
-    return ax

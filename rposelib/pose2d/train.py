@@ -338,8 +338,10 @@ def train(
     Returns:
         ``(model, history)`` (the averaged weights when ``cfg.ema`` is on);
         ``history`` has per-epoch ``loss``, ``val_loss``,
-        ``fscore`` (dict per validation set), ``lr``, ``seconds``, and the loss
-        of every step in ``step_loss``.
+        ``fscore`` (dict per validation set), ``lr``, ``seconds``, ``step`` (the
+        number of training steps done when the epoch, and its validation, ended:
+        an epoch can be shorter than ``steps_per_epoch``), and the loss of every
+        step in ``step_loss``.
     """
     if len(train_samples) == 0:
         raise ValueRangeError("no training frames")
@@ -370,6 +372,7 @@ def train(
         "fscore": [],
         "lr": [],
         "seconds": [],
+        "step": [],
         "step_loss": [],
     }
     start_epoch = 0
@@ -379,6 +382,7 @@ def train(
         opt.load_state_dict(st["extra"]["optimizer"])
         history = {k: list(v) for k, v in st["extra"]["history"].items()}
         history.setdefault("step_loss", [])
+        history.setdefault("step", [])
         start_epoch = int(st["extra"]["epoch"])
         ema_state = st["extra"].get("ema")
         say(f"resumed from {state_path(out)} after epoch {start_epoch}")
@@ -438,6 +442,7 @@ def train(
         bar.close()
         history["loss"].append(float(np.mean(losses)))
         history["step_loss"].extend(losses)
+        history["step"].append(len(history["step_loss"]))
         history["lr"].append(float(lr))
         history["seconds"].append(time.perf_counter() - t0)
         last = (

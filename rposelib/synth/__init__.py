@@ -12,8 +12,8 @@ presets), :mod:`~rposelib.synth.sensor` (structured-light and time-of-flight
 noise models), :mod:`~rposelib.synth.render` (Open3D ray casting),
 :mod:`~rposelib.synth.generate` (frames, visibility rule),
 :mod:`~rposelib.synth.stats` (limb lengths, visibility, occlusion, surface
-offsets of any frames), :mod:`~rposelib.synth.plots` (small matplotlib helpers)
-and :mod:`~rposelib.cli.generate` (``rpose generate``).
+offsets of any frames); ``rpose generate`` is :mod:`rposelib.cli.generate` and
+the pictures of frames are in :mod:`rposelib.viz.frame_plots`.
 """
 
 from rposelib.synth.generate import (

@@ -1,6 +1,7 @@
 """Small matplotlib helpers for depth frames: depth images, 2D skeletons, point clouds.
 
-Simple on purpose (notebook 00 uses them); :mod:`rposelib.viz` has the full viewers.
+Simple on purpose (notebook 00 uses them); :mod:`rposelib.viz.overlay` has the full
+2D overlays and :mod:`rposelib.viz.viewer3d` the interactive 3D views.
 """
 
 from __future__ import annotations
