@@ -21,6 +21,7 @@ from nbconvert import HTMLExporter
 from support.browser import find_chromium, render_html
 
 from rposelib.config import REPO_ROOT, SMOKE_ENV
+from rposelib.experiments.notebooks import figures_in_html
 from rposelib.viz.export import NOJS_NOTE_CLASS, inject_status_script
 
 NOTEBOOK = REPO_ROOT / "notebooks" / "06_interactive_3d_inspection.ipynb"
@@ -148,3 +149,14 @@ def test_exported_notebook_draws_every_figure_offline(executed, exported, tmp_pa
     assert report.status["nojs_notes"] == 0, report.status  # every figure drew and removed it
     plotly_errors = [e for e in report.js_errors if "Plotly" in e or "plotly" in e]
     assert plotly_errors == [], plotly_errors
+
+
+def test_figures_in_html_counts_what_nbconvert_can_show(executed) -> None:
+    """The check ``rpose notebooks`` applies to every notebook, on 06 and on bare outputs."""
+    figures, shown = figures_in_html(executed)
+    assert figures >= 5 and shown == figures
+    png = nbformat.v4.new_output("display_data", data={"image/png": "iVBOR", "text/plain": "x"})
+    json_only = nbformat.v4.new_output("display_data", data={PLOTLY_MIME: {}, "text/plain": "x"})
+    text = nbformat.v4.new_output("stream", text="hello")
+    cell = nbformat.v4.new_code_cell(outputs=[png, json_only, text])
+    assert figures_in_html(nbformat.v4.new_notebook(cells=[cell])) == (2, 1)

@@ -1,7 +1,12 @@
 """Notebook execution: every notebook under ``notebooks/`` into a build folder.
 
 :func:`execute_notebooks` runs them with outputs (``rpose notebooks``, and the
-last step of ``rpose reproduce``), in default mode or under the smoke switch.
+last step of ``rpose reproduce``), in default mode or under the smoke switch,
+and writes a static HTML copy of each beside it. :func:`figures_in_html` checks
+that every figure a notebook produced is one the HTML copy can show: a figure
+output (a matplotlib PNG, a plotly figure) needs a representation that
+nbconvert renders (``text/html``, an image), not only a MIME type that needs a
+JupyterLab extension (plotly's JSON).
 """
 
 from __future__ import annotations
@@ -13,11 +18,30 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
+from nbconvert import HTMLExporter
 
 from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV
 from rposelib.errors import ConfigError
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
+
+#: MIME types of figure outputs: images, and plotly's JSON (drawn by JupyterLab only).
+FIGURE_MIME_TYPES = ("image/png", "image/jpeg", "image/svg+xml", "application/vnd.plotly.v1+json")
+#: What nbconvert's HTML export can show of an output (its display priority, less text).
+HTML_SHOWABLE = ("text/html", "image/svg+xml", "image/png", "image/jpeg")
+
+
+def figures_in_html(nb: nbformat.NotebookNode) -> tuple[int, int]:
+    """``(figures, shown)``: figure outputs of an executed notebook, and how many of them
+    its HTML export shows (see the module docstring)."""
+    figures = shown = 0
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            data = out.get("data", {})
+            if any(m in data for m in FIGURE_MIME_TYPES):
+                figures += 1
+                shown += any(m in data for m in HTML_SHOWABLE)
+    return figures, shown
 
 
 def execute_notebooks(
@@ -41,7 +65,8 @@ def execute_notebooks(
 
     Returns:
         ``(name, seconds, status)`` per notebook; status is ``"ok"``, ``"ok (second
-        try: ...)"`` or the error.
+        try: ...)"`` or the error, which includes figures the HTML copy (written as
+        ``<name>.html`` beside the executed notebook) could not show.
     """
     if timeout is None:
         timeout = 300 if smoke else 1800
@@ -82,6 +107,13 @@ def execute_notebooks(
                     break
             dt = time.perf_counter() - t0
             nbformat.write(nb, out_dir / path.name)
+            body, _ = HTMLExporter().from_notebook_node(nb)
+            (out_dir / path.name).with_suffix(".html").write_text(body, encoding="utf-8")
+            figures, shown = figures_in_html(nb)
+            if shown < figures:
+                status = f"only {shown} of {figures} figures show in the HTML copy ({status})"
+            elif status.startswith("ok"):
+                status = f"{status} ({figures} figures, all in the HTML copy)"
             print(f"  {path.name:<45s} {dt:7.1f} s  {status}", flush=True)
             results.append((path.name, dt, status))
     finally:
