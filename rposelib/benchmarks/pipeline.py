@@ -17,11 +17,6 @@ import argparse
 import time
 
 from rposelib.experiments.costs import cost_per_people, format_cost_table
-from rposelib.viz.charts import plot_cost
-
-# the names notebook 05 and earlier scripts use
-format_table = format_cost_table
-plot = plot_cost
 
 
 def run(quick: bool = False) -> str:
@@ -29,7 +24,7 @@ def run(quick: bool = False) -> str:
     t0 = time.perf_counter()
     rows = cost_per_people(counts, frames_per_count=3 if quick else 8)
     return (
-        format_table(rows) + f"\nCPU, torch threads 2, batch 1, panoptic-like 512x424 frames; "
+        format_cost_table(rows) + f"\nCPU, torch threads 2, batch 1, panoptic-like 512x424 frames; "
         f"{time.perf_counter() - t0:.0f} s in all.\n"
     )
 
