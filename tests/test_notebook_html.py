@@ -160,3 +160,22 @@ def test_figures_in_html_counts_what_nbconvert_can_show(executed) -> None:
     text = nbformat.v4.new_output("stream", text="hello")
     cell = nbformat.v4.new_code_cell(outputs=[png, json_only, text])
     assert figures_in_html(nbformat.v4.new_notebook(cells=[cell])) == (2, 1)
+
+
+_PLOTLY_USERS = re.compile(
+    r"\bplotly\b|frame_figure|browse_figure|compare_variants|FrameBrowser|skeleton_traces"
+)
+
+
+@pytest.mark.parametrize(
+    "path", sorted((REPO_ROOT / "notebooks").glob("*.ipynb")), ids=lambda p: p.name
+)
+def test_a_notebook_that_draws_plotly_keeps_html(path: Path) -> None:
+    """Matplotlib figures export as PNG; a plotly figure only with the notebook renderer."""
+    nb = nbformat.read(path, as_version=4)
+    code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    if _PLOTLY_USERS.search(code):
+        assert "use_notebook_renderer()" in code, (
+            f"{path.name} draws plotly figures: call rposelib.viz.use_notebook_renderer() in its "
+            "set-up cell, or its HTML export loses them"
+        )
