@@ -112,9 +112,7 @@ def execute_notebooks(
             figures, shown = figures_in_html(nb)
             if shown < figures:
                 status = f"only {shown} of {figures} figures show in the HTML copy ({status})"
-            elif status.startswith("ok"):
-                status = f"{status} ({figures} figures, all in the HTML copy)"
-            print(f"  {path.name:<45s} {dt:7.1f} s  {status}", flush=True)
+            print(f"  {path.name:<45s} {dt:7.1f} s  {status}  [{figures} figures]", flush=True)
             results.append((path.name, dt, status))
     finally:
         if saved is None:
