@@ -33,9 +33,6 @@ from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.models import build_model, count_parameters
 from rposelib.pose2d.train import TrainConfig, evaluate_detector, prepare_samples, train
 
-PAPER = PAPER_TABLE1
-SIZES = CNN_SIZES
-
 
 def train_budget(
     arch: str, steps: int, train_n: int, test_n: int, seed: int = 0, minutes: float | None = None
@@ -120,7 +117,7 @@ def run(
     rows = []
     for arch in ("mpm", "rpm", "hg"):
         model = build_model(arch, seed=0)
-        fps = [cnn_fps(model, hw, repeats) for hw in SIZES]
+        fps = [cnn_fps(model, hw, repeats) for hw in CNN_SIZES]
         res = None if quick else train_budget(arch, steps, train_n, test_n, minutes=minutes)
         rows.append((arch, count_parameters(model), fps, res))
     lines = [
@@ -132,7 +129,7 @@ def run(
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for arch, n, fps, res in rows:
-        p = PAPER[arch]
+        p = PAPER_TABLE1[arch]
         f_i = f"{res['itop']:.3f}" if res else "-"
         f_p = f"{res['panoptic']:.3f}" if res else "-"
         mins = f"{res['minutes']:.1f}" if res else "-"

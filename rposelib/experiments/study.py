@@ -42,6 +42,7 @@ from rposelib.config import BUILD_DIR, is_smoke
 from rposelib.datasets.itop import ITOPDataset
 from rposelib.datasets.panoptic import PanopticKinectSequence
 from rposelib.datasets.shards import load_tiny
+from rposelib.errors import ConfigError
 from rposelib.experiments.costs import (
     CNN_SIZES,
     PAPER_TABLE1,
@@ -51,6 +52,7 @@ from rposelib.experiments.costs import (
 )
 from rposelib.experiments.detectors import train_detector
 from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.regressors import lift_options_of
 from rposelib.experiments.synthetic import SPLIT_SEEDS, Experiment, prepare_synth_experiment
 from rposelib.metrics import tables_to_markdown
 from rposelib.pipeline import Pipeline
@@ -345,8 +347,11 @@ def shipped_tables(setting: str, exp: Any) -> dict | None:
     models, infos = load_variants(SHIPPED_DIR, setting)
     if not models:
         return None
-    opts = {LiftOptions.from_record(i.get("lift_options")) for i in infos.values()}
-    if opts != {LiftOptions.from_record(exp.lift_options)}:
+    try:
+        trained_with = lift_options_of(infos)
+    except ConfigError:  # the shipped variants disagree: no common input to score them on
+        return None
+    if trained_with != LiftOptions.from_record(exp.lift_options):
         return None
     frames = sorted({str(i.get("n_train_frames", "?")) for i in infos.values()})
     note = (

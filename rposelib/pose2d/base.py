@@ -1,15 +1,8 @@
 """The contract every 2D pose CNN (MPM, RPM, HG) shares: :class:`PoseCNN` and its helpers.
 
-Three architectures from the paper's Table 1 live in their own modules,
-share the :class:`PoseCNN` interface defined here, and are built by name
-with :func:`rposelib.pose2d.models.build_model`:
-
-- ``"mpm"`` -- MobileNet pose machine, 4 stages, output stride 8
-  (:mod:`rposelib.pose2d.mpm`);
-- ``"rpm"`` -- residual pose machine, 2 stages, output stride 8
-  (:mod:`rposelib.pose2d.rpm`);
-- ``"hg"`` -- 2-stack hourglass with a duplicated PAF head, output stride 4
-  (:mod:`rposelib.pose2d.hourglass`).
+The three architectures of the paper's Table 1 (listed in
+:mod:`rposelib.pose2d.models`, which builds them by name) live in their own
+modules and share the :class:`PoseCNN` interface defined here.
 
 Contract of every model
 -----------------------

@@ -11,6 +11,7 @@ import numpy as np
 
 from rposelib import skeleton as sk
 from rposelib.frames import Frame
+from rposelib.viz.overlay import edge_markers, inside_image
 
 __all__ = ["show_depth", "draw_skeleton2d", "show_frame", "show_instances", "plot_cloud3d"]
 
@@ -27,26 +28,6 @@ def show_depth(ax, depth: np.ndarray, vmax: float = 7.0, cmap: str = "viridis"):
     ax.set_xticks([])
     ax.set_yticks([])
     return im
-
-
-def _off_image_markers(
-    uv: np.ndarray, image_shape: tuple[int, int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Border positions and arrow-head markers for joints outside the image.
-
-    Args:
-        uv: (K, 2) pixels of joints outside the image.
-        image_shape: ``(H, W)``; the image spans ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
-
-    Returns:
-        (K, 2) positions clamped onto the border and (K,) marker codes ``<``, ``>``,
-        ``^``, ``v`` (the side the joint is beyond; ``^`` = above the top row).
-    """
-    h, w = image_shape
-    lo, hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
-    beyond = np.concatenate([np.maximum(lo - uv, 0.0), np.maximum(uv - hi, 0.0)], axis=1)
-    codes = np.array(["<", "^", ">", "v"])[np.argmax(beyond, axis=1)]
-    return np.clip(uv, lo, hi), codes
 
 
 def draw_skeleton2d(
@@ -78,7 +59,7 @@ def draw_skeleton2d(
     on = np.ones(sk.NUM_JOINTS, bool)
     if image_shape is not None:
         h, w = image_shape
-        on = (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
+        on = inside_image(uv, image_shape)
         ax.set_xlim(-0.5, w - 0.5)
         ax.set_ylim(h - 0.5, -0.5)
         ax.set_autoscale_on(False)
@@ -88,7 +69,8 @@ def draw_skeleton2d(
     ax.scatter(*uv[face].T, s=14, c=sk.JOINT_COLOURS[face], edgecolors="white", linewidths=0.5)
     ax.scatter(*uv[on & ~vis].T, s=14, facecolors="none", edgecolors="white", linewidths=0.8)
     if image_shape is not None and not on.all():
-        pos, codes = _off_image_markers(uv[~on], image_shape)
+        pos, codes = edge_markers(uv[~on], image_shape)
+        codes = np.asarray(codes)
         for code in np.unique(codes):
             sel = codes == code
             ax.scatter(

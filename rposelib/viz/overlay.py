@@ -31,6 +31,7 @@ __all__ = [
     "draw_skeleton_2d",
     "inside_image",
     "clip_segments",
+    "edge_markers",
     "plot_frame_2d",
     "resize_maps",
     "heatmap_overlay",
@@ -142,7 +143,7 @@ def clip_segments(
     return out.astype(np.float32), keep
 
 
-def _edge_markers(uv: np.ndarray, image_shape: tuple[int, int]) -> tuple[np.ndarray, list[str]]:
+def edge_markers(uv: np.ndarray, image_shape: tuple[int, int]) -> tuple[np.ndarray, list[str]]:
     """Border positions and arrow-head markers pointing to joints off the image.
 
     Args:
@@ -225,7 +226,7 @@ def draw_skeleton_2d(
     ax.scatter(j[hollow, 0], j[hollow, 1], s=markersize, facecolors="none", edgecolors=[col])
     off = ok & ~on_image
     if mark_outside and off.any() and image_shape is not None:
-        pos, codes = _edge_markers(j[off, :2].astype(np.float64), image_shape)
+        pos, codes = edge_markers(j[off, :2].astype(np.float64), image_shape)
         for code in sorted(set(codes)):
             sel = np.asarray(codes) == code
             ax.scatter(
