@@ -21,12 +21,14 @@ a joint's pixel lies a body radius in front of the joint, as in real data.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import truncnorm
 
 from rposelib import skeleton as sk
+from rposelib.errors import ConfigError
 
 __all__ = [
     "BodyShape",
@@ -53,9 +55,13 @@ ANKLE_HEIGHT = 0.075
 HEAD_TOP = 0.11
 
 
-def _nominal_stature() -> float:
-    """Standing height of the scale-1 body (sole to top of head), metres."""
-    m = sk.ITOP_MEAN_LIMB_LENGTHS
+def _nominal_stature(means: dict[str, float] | None = None) -> float:
+    """Standing height of the scale-1 body (sole to top of head), metres.
+
+    Args:
+        means: kinematic limb-family lengths; None = ITOP's means.
+    """
+    m = sk.ITOP_MEAN_LIMB_LENGTHS if means is None else means
     pelvis_to_torso = np.sqrt(m["Torso-Hip"] ** 2 - HIP_HALF_WIDTH**2)
     return float(
         ANKLE_HEIGHT
@@ -126,30 +132,51 @@ class BodyShape:
         return int(self.stature.shape[0])
 
 
-def sample_bodies(rng: np.random.Generator, n: int) -> BodyShape:
+@functools.lru_cache(maxsize=8)
+def _stature_law(means: tuple[tuple[str, float], ...]) -> tuple[float, float]:
+    """(mean stature, truncated-normal location) of bodies drawn around ``means``."""
+    mean = _nominal_stature(dict(means))
+    return mean, _location_for_mean(mean, STATURE_STD, *STATURE_RANGE)
+
+
+def sample_bodies(
+    rng: np.random.Generator, n: int, means: dict[str, float] | None = None
+) -> BodyShape:
     """Draw ``n`` body shapes.
 
     Statures follow a normal law truncated to :data:`STATURE_RANGE` whose mean
-    is :data:`MEAN_STATURE` (location :data:`STATURE_LOC`); every limb is the
-    ITOP mean length times the stature scale times a per-family factor
+    is the stature of the body with exactly the mean limb lengths
+    (:data:`MEAN_STATURE` for ITOP's, location :data:`STATURE_LOC`); every limb
+    is its mean length times the stature scale times a per-family factor
     ``~ N(1, LIMB_JITTER)`` (the same on both sides), so limb lengths average to
-    ITOP's figures.
+    the means.
 
     Args:
         rng: the random generator.
         n: number of people.
+        means: mean kinematic limb-family lengths, metres (the keys of
+            :data:`rposelib.skeleton.ITOP_MEAN_LIMB_LENGTHS`); None = ITOP's.
     """
+    if means is None:
+        mean_stature, loc = MEAN_STATURE, STATURE_LOC
+        table = sk.ITOP_MEAN_LIMB_LENGTHS
+    else:
+        missing = sorted(set(_FAMILIES) - set(means))
+        if missing:
+            raise ConfigError(f"sample_bodies: means lacks the limb families {missing}")
+        table = means
+        mean_stature, loc = _stature_law(tuple(sorted((k, float(means[k])) for k in _FAMILIES)))
     lo, hi = STATURE_RANGE
     stature = np.empty(n)
     for i in range(n):  # rejection sampling of a truncated normal (n is tiny)
         while True:
-            s = rng.normal(STATURE_LOC, STATURE_STD)
+            s = rng.normal(loc, STATURE_STD)
             if lo <= s <= hi:
                 stature[i] = s
                 break
     build = rng.beta(2.0, 2.0, size=n)
-    scale = stature / MEAN_STATURE
-    base = np.asarray([sk.ITOP_MEAN_LIMB_LENGTHS[f] for f in _FAMILIES])
+    scale = stature / mean_stature
+    base = np.asarray([table[f] for f in _FAMILIES])
     jitter = np.clip(rng.normal(1.0, LIMB_JITTER, size=(n, len(_FAMILIES))), 0.9, 1.1)
     lengths = base[None, :] * scale[:, None] * jitter
     return BodyShape(stature=stature, build=build, lengths=lengths, scale=scale)

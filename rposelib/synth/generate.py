@@ -24,10 +24,12 @@ no reading, as with a real sensor.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterator
 from dataclasses import replace
 
+import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -42,7 +44,15 @@ from rposelib.synth.body import (
     primitive_mesh,
 )
 from rposelib.synth.poses import _rot, forward_kinematics, sample_pose_params
-from rposelib.synth.render import render_background, render_meshes, render_scene
+from rposelib.synth.labels import JointDefinition, get_joint_definition
+from rposelib.synth.render import (
+    render_background,
+    render_meshes,
+    render_people,
+    render_scene,
+    render_surroundings,
+)
+from rposelib.synth.rooms import sample_room
 from rposelib.synth.scene import ScenePreset, SceneSpec, get_preset, sample_scene
 
 __all__ = [
@@ -209,6 +219,8 @@ def make_frame_and_render(
     for name, value in (("seed", seed), ("index", index)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
             raise ValueRangeError(f"{name} must be a non-negative integer, got {value!r}")
+    if pre.world == 2:
+        return _make_realistic(pre, int(seed), int(index), _Clock(timings))
     clock = _Clock(timings)
     rng = np.random.default_rng([int(seed), int(index)])
     spec = sample_scene(pre, rng)
@@ -253,6 +265,132 @@ def make_frame_and_render(
     frame = Frame(depth=depth, camera=cam, people=people, meta=meta)
     clock("frame")
     return frame, clean, instance
+
+
+def _make_realistic(
+    pre: ScenePreset, seed: int, index: int, clock: _Clock
+) -> tuple[Frame, np.ndarray, np.ndarray]:
+    """Frame ``index`` of a realistic (world 2) preset; see :func:`make_frame_and_render`."""
+    # TEMPORARY (until avatar/devices land): imported here so the package imports without them
+    from rposelib.synth.avatar import identity, pose_vertices, stack_shapes
+    from rposelib.synth.devices import get_device
+
+    rng = np.random.default_rng([seed, index])
+    room = sample_room(pre, rng)
+    cam = pre.camera
+    jdef = get_joint_definition(pre.joints)
+    n = room.num_people
+    ids = [identity(seed, int(k), pre.joints) for k in room.identities]
+    params = sample_pose_params(rng, room.actions)
+    if n:
+        shapes = stack_shapes(ids)
+        joints, frames = forward_kinematics(params, shapes)
+        posed = pose_vertices(ids, joints, frames)
+        labels = jdef.labels(joints, frames, shapes.scale)
+    else:
+        shapes, joints, frames, posed = None, np.zeros((0, sk.NUM_JOINTS, 3)), {}, []
+        labels = joints
+    R_yaw = _rot(1, room.yaw_deg)
+    R_total = room.rotation[None] @ R_yaw  # body -> camera
+    low = np.array([float(v[:, 1].min()) for v in posed]).reshape(n)
+    t_room = room.positions + np.stack([np.zeros(n), -low, np.zeros(n)], axis=-1)
+    t_total = (t_room - room.cam_pos) @ room.rotation.T
+    joints_cam = np.einsum("pij,pkj->pki", R_total, labels) + t_total[:, None, :]
+    meshes = []
+    for p in range(n):
+        v = posed[p] @ R_total[p].T.astype(np.float32) + t_total[p].astype(np.float32)
+        tri = ids[p].triangles
+        meshes.append((v, tri, ids[p].reflectance[tri].mean(axis=1)))
+    # a seat under the people who sit (room frame, turned with the person)
+    boxes, centres, yaws, refl = room.boxes, room.box_centre, room.box_yaw, room.box_reflectance
+    seats = []
+    for p in range(n):
+        if room.actions[p] == "sitting":
+            hips = (joints[p, sk.L_HIP] + joints[p, sk.R_HIP]) / 2
+            hips_room = R_yaw[p] @ hips + t_room[p]
+            top = hips_room[1] - 0.11 * shapes.scale[p]
+            back = -0.06 * R_yaw[p][:, 2]
+            seats.append((hips_room + back, float(room.yaw_deg[p]), top))
+    if seats:
+        seat_boxes = np.array([[[-0.2, 0.0, -0.2], [0.2, top, 0.2]] for _, _, top in seats])
+        boxes = np.concatenate([boxes, seat_boxes])
+        centres = np.concatenate([centres, [c * [1, 0, 1] for c, _, _ in seats]])
+        yaws = np.concatenate([yaws, [y for _, y, _ in seats]])
+        refl = np.concatenate([refl, rng.uniform(0.1, 0.5, size=len(seats))])
+    clock("scene+pose+mesh")
+    bg, bg_refl = render_surroundings(
+        cam,
+        room.planes,
+        room.plane_reflectance,
+        room.spheres,
+        room.sphere_reflectance,
+        boxes,
+        centres,
+        yaws,
+        refl,
+        room.rotation,
+        room.cam_pos,
+    )
+    clock("background")
+    pd, po, pr = render_people(cam, meshes)
+    clock("raycast people")
+    clean, instance = render_scene(cam, bg, pd, po)
+    reflectance = np.where(instance > 0, pr, bg_refl).astype(np.float32)
+    uv, _ = cam.project(joints_cam)
+    radii = np.stack([label_radii(i.radii, jdef) for i in ids]) if n else np.zeros((0, 15))
+    vis = compute_visibility(joints_cam, uv, radii, clean, instance)
+    clock("merge+visibility")
+    device = get_device(room.device).jittered(rng)
+    depth = device.apply(clean, rng, cam, reflectance)
+    if room.background_removed:
+        # the SDK's player mask: the people's pixels, give or take a pixel at the edges
+        keep = instance > 0
+        grown = cv2.dilate(keep.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        keep |= grown & (rng.random(keep.shape, dtype=np.float32) < 0.5)
+        depth = np.where(keep, depth, np.float32(0.0))
+    clock("sensor model")
+    persons = [
+        Person(
+            joints3d=joints_cam[p].astype(np.float32),
+            joints2d=uv[p],
+            visible=vis[p],
+            mask=instance == p + 1,
+            person_id=p,
+        )
+        for p in range(n)
+    ]
+    meta = {
+        "source": "synth",
+        "preset": pre.name,
+        "seed": seed,
+        "index": index,
+        "world": 2,
+        "actions": list(room.actions),
+        "yaw_deg": [round(float(y), 2) for y in room.yaw_deg],
+        "distance_m": [round(float(np.hypot(x, z)), 4) for x, _, z in room.positions],
+        "stature_m": [round(float(i.shape.stature[0]), 4) for i in ids],
+        "build": [round(float(i.shape.build[0]), 4) for i in ids],
+        "identity": [int(k) for k in room.identities],
+        "outfit": [dataclasses.asdict(i.outfit) for i in ids],
+        "camera_height_m": round(float(room.cam_pos[1]), 4),
+        "camera_tilt_deg": round(float(room.tilt_deg), 3),
+        "device": room.device,
+        "background_removed": bool(room.background_removed),
+        "framing": room.framing,
+        "furniture": list(room.furniture),
+        "joints": pre.joints,
+    }
+    frame = Frame(depth=depth, camera=cam, people=persons, meta=meta)
+    clock("frame")
+    return frame, clean, instance
+
+
+def label_radii(radii: np.ndarray, jdef: JointDefinition) -> np.ndarray:
+    """(15,) body radius around each *label* of ``jdef`` from the kinematic joints' radii."""
+    r = np.array(radii, dtype=np.float64, copy=True)
+    if jdef.torso == "body_center":
+        r[sk.TORSO] = max(r[sk.TORSO], r[sk.L_HIP], r[sk.R_HIP])
+    return r
 
 
 class _Clock:

@@ -23,7 +23,14 @@ import open3d.core as o3c
 
 from rposelib.camera import Camera
 
-__all__ = ["camera_rays", "render_background", "render_meshes", "render_scene"]
+__all__ = [
+    "camera_rays",
+    "render_background",
+    "render_meshes",
+    "render_people",
+    "render_scene",
+    "render_surroundings",
+]
 
 
 @functools.lru_cache(maxsize=8)
@@ -211,3 +218,182 @@ def render_scene(
     depth = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
     instance = np.where(front, people_owner + 1, 0).astype(np.uint8)
     return depth, instance
+
+
+def render_surroundings(
+    camera: Camera,
+    planes: np.ndarray,
+    plane_reflectance: np.ndarray,
+    spheres: np.ndarray,
+    sphere_reflectance: np.ndarray,
+    boxes: np.ndarray,
+    box_centre: np.ndarray,
+    box_yaw: np.ndarray,
+    box_reflectance: np.ndarray,
+    rotation: np.ndarray,
+    cam_pos: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and near-infrared reflectance of the surroundings of a realistic frame.
+
+    Planes and spheres as in :func:`render_background`; boxes are *oriented*:
+    each is given by its corners in its own frame, centred on ``box_centre``
+    and turned by ``box_yaw`` about the room's vertical.
+
+    Args:
+        camera: intrinsics.
+        planes: (K, 4) camera-frame planes; plane_reflectance (K,).
+        spheres: (S, 4) camera-frame spheres enclosing the camera; sphere_reflectance (S,).
+        boxes: (B, 2, 3) low/high corners relative to the centre, metres.
+        box_centre: (B, 3) room frame; box_yaw (B,) degrees; box_reflectance (B,).
+        rotation, cam_pos: room -> camera pose (``p_cam = R (p_room - C)``).
+
+    Returns:
+        depth: (H, W) float32 ``z``, metres, ``inf`` where nothing is hit.
+        reflectance: (H, W) float32 albedo of the surface hit, 0 where none.
+    """
+    d = camera_rays(camera)[..., 3:]
+    H, W = camera.shape
+    xs = ((np.arange(W) - camera.cx) / camera.fx).astype(np.float32)
+    ys = ((np.arange(H) - camera.cy) / camera.fy).astype(np.float32)
+    inv = np.zeros((H, W), dtype=np.float32)
+    refl = np.zeros((H, W), dtype=np.float32)
+    for (nx, ny, nz, dist), r in zip(
+        np.asarray(planes, dtype=np.float64), plane_reflectance, strict=True
+    ):
+        if dist == 0:
+            continue
+        cand = (xs * np.float32(nx / dist))[None, :] + (
+            ys * np.float32(ny / dist) + np.float32(nz / dist)
+        )[:, None]
+        better = cand > inv
+        inv[better] = cand[better]
+        refl[better] = r
+    with np.errstate(divide="ignore"):
+        out = np.where(inv > 0, np.float32(1.0) / inv, np.float32(np.inf)).astype(np.float32)
+    refl[~np.isfinite(out)] = 0.0
+    a = (xs * xs)[None, :] + (ys * ys + np.float32(1.0))[:, None]
+    for (cx, cy, cz, rad), r in zip(
+        np.asarray(spheres, dtype=np.float64), sphere_reflectance, strict=True
+    ):
+        b = (xs * np.float32(cx))[None, :] + (ys * np.float32(cy) + np.float32(cz))[:, None]
+        c = np.float32(cx * cx + cy * cy + cz * cz - rad * rad)
+        t = (b + np.sqrt(np.maximum(b * b - a * c, np.float32(0.0)))) / a
+        t = np.where(t > 0, t, np.float32(np.inf))
+        better = t < out
+        out[better] = t[better]
+        refl[better] = r
+    R = np.asarray(rotation, dtype=np.float64)
+    C = np.asarray(cam_pos, dtype=np.float64)
+    for (lo, hi), centre, yaw, r in zip(
+        np.asarray(boxes, dtype=np.float64),
+        np.asarray(box_centre, dtype=np.float64),
+        np.asarray(box_yaw, dtype=np.float64),
+        box_reflectance,
+        strict=True,
+    ):
+        c, s = np.cos(np.deg2rad(yaw)), np.sin(np.deg2rad(yaw))
+        # box frame -> room frame: rotation about Y by yaw
+        Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        window = _box_window_points(camera, corners @ Ry.T + centre, R, C)
+        if window is None:
+            continue
+        v0, v1, u0, u1 = window
+        # ray directions and the camera centre in the box frame
+        M = (Ry.T @ R.T).astype(np.float32)  # camera -> box frame for directions
+        db = d[v0:v1, u0:u1] @ M.T
+        ob = (Ry.T @ (C - centre)).astype(np.float32)
+        db[np.abs(db) < 1e-9] = 1e-9
+        invd = np.float32(1.0) / db
+        tn = tf = None
+        for k in range(3):
+            t1 = np.float32(lo[k] - ob[k]) * invd[..., k]
+            t2 = np.float32(hi[k] - ob[k]) * invd[..., k]
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            tn = near if tn is None else np.maximum(tn, near)
+            tf = far if tf is None else np.minimum(tf, far)
+        hit = (tn <= tf) & (tn > 0)
+        t = np.where(hit, tn, np.float32(np.inf))
+        sub, subr = out[v0:v1, u0:u1], refl[v0:v1, u0:u1]
+        better = t < sub
+        sub[better] = t[better]
+        subr[better] = r
+    return out, refl
+
+
+def _box_window_points(camera: Camera, corners: np.ndarray, R, C):
+    """Image window of room-frame corner points (the whole image when one is near the camera)."""
+    pc = (corners - C) @ R.T
+    if np.all(pc[:, 2] <= 0):
+        return None
+    if np.any(pc[:, 2] <= 0.05):
+        return 0, camera.height, 0, camera.width
+    uv = pc[:, :2] / pc[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    return _window(camera, uv)
+
+
+def render_people(
+    camera: Camera,
+    meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cast the people's meshes of a realistic frame.
+
+    Only the pixels inside each person's projected bounding rectangle are cast.
+
+    Args:
+        camera: intrinsics.
+        meshes: per person ``(vertices (V, 3) float32 camera frame, metres, z > 0,
+            triangles (T, 3) int, triangle reflectance (T,) float32)``.
+
+    Returns:
+        depth: (H, W) float32 ``z`` of the nearest hit, ``inf`` where none.
+        owner: (H, W) int16 person index of the hit, -1 where none.
+        reflectance: (H, W) float32 albedo of the triangle hit, 0 where none.
+    """
+    H, W = camera.shape
+    depth = np.full((H, W), np.inf, dtype=np.float32)
+    owner = np.full((H, W), -1, dtype=np.int16)
+    refl = np.zeros((H, W), dtype=np.float32)
+    if not meshes:
+        return depth, owner, refl
+    cover = np.zeros((H, W), dtype=bool)
+    verts, tris, tri_owner, tri_refl = [], [], [], []
+    offset = 0
+    for p, (v, t, r) in enumerate(meshes):
+        v = np.asarray(v, dtype=np.float32)
+        front = v[:, 2] > 1e-3
+        if not front.any():
+            continue
+        uv = v[front, :2] / v[front, 2:3] * np.float32([camera.fx, camera.fy]) + np.float32(
+            [camera.cx, camera.cy]
+        )
+        window = _window(camera, uv)
+        if window is not None:
+            v0, v1, u0, u1 = window
+            cover[v0:v1, u0:u1] = True
+        verts.append(v)
+        tris.append(np.asarray(t, dtype=np.int64) + offset)
+        tri_owner.append(np.full(len(t), p, dtype=np.int16))
+        tri_refl.append(np.asarray(r, dtype=np.float32))
+        offset += len(v)
+    idx = np.flatnonzero(cover)
+    if idx.size == 0 or not verts:
+        return depth, owner, refl
+    rays = camera_rays(camera).reshape(-1, 6)[idx]
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor.from_numpy(np.ascontiguousarray(np.concatenate(verts))),
+        o3c.Tensor.from_numpy(np.ascontiguousarray(np.concatenate(tris), dtype=np.uint32)),
+    )
+    ans = scene.cast_rays(o3c.Tensor.from_numpy(rays))
+    t_hit = ans["t_hit"].numpy()
+    prim = ans["primitive_ids"].numpy()
+    hit = np.isfinite(t_hit)
+    ih = idx[hit]
+    ph = prim[hit].astype(np.int64)
+    depth.ravel()[ih] = t_hit[hit]
+    owner.ravel()[ih] = np.concatenate(tri_owner)[ph]
+    refl.ravel()[ih] = np.concatenate(tri_refl)[ph]
+    return depth, owner, refl

@@ -42,14 +42,39 @@ class ScenePreset:
         people: (min, max) number of people per frame.
         distance: (min, max) distance of a person from the camera along the floor, metres.
         action_weights: relative frequency of each action of :data:`ACTIONS`.
+        world: 1 = the first synthetic world (capsule bodies, the sensor models
+            of :mod:`rposelib.synth.sensor`: what the shipped models were
+            trained on); 2 = the realistic world (skinned clothed bodies of
+            :mod:`rposelib.synth.avatar`, device models of
+            :mod:`rposelib.synth.devices`, furnished rooms of
+            :mod:`rposelib.synth.rooms`, per-dataset labels of
+            :mod:`rposelib.synth.labels`).
+        setting: ``"itop"`` or ``"panoptic"``: the camera and dataset the preset imitates.
+        devices: world 2, ``(device name, weight)`` pairs drawn per frame.
+        joints: world 2, the joint definition of the labels (``"itop"``, ``"panoptic"``).
+        background_removed: world 2, share of frames where only people keep readings.
+        crop_feet: world 2, share of frames framed so that the feet or shins
+            leave the image at the bottom.
+        identity_pool: world 2, number of distinct body identities per seed.
     """
 
     name: str
     camera: Camera
-    sensor: SensorModel
+    sensor: SensorModel | None
     people: tuple[int, int]
     distance: tuple[float, float]
     action_weights: dict[str, float] = field(default_factory=dict)
+    world: int = 1
+    setting: str = ""
+    devices: tuple[tuple[str, float], ...] = ()
+    joints: str = "itop"
+    background_removed: float = 0.0
+    crop_feet: float = 0.0
+    identity_pool: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.setting:
+            object.__setattr__(self, "setting", self.name)
 
 
 _ITOP_ACTIONS = {
@@ -83,6 +108,36 @@ PRESETS: dict[str, ScenePreset] = {
     "itop": ScenePreset("itop", ITOP_XTION, XTION, (1, 1), (2.0, 4.5), _ITOP_ACTIONS),
     "panoptic": ScenePreset(
         "panoptic", PANOPTIC_KINECT2, KINECT_V2, (2, 5), (1.5, 4.5), _PANOPTIC_ACTIONS
+    ),
+    "itop_v2": ScenePreset(
+        "itop_v2",
+        ITOP_XTION,
+        None,
+        (1, 1),
+        (1.4, 4.0),
+        _ITOP_ACTIONS,
+        world=2,
+        setting="itop",
+        devices=(("xtion", 0.75), ("kinect_v1", 0.25)),
+        joints="itop",
+        background_removed=0.2,
+        crop_feet=0.3,
+        identity_pool=256,
+    ),
+    "panoptic_v2": ScenePreset(
+        "panoptic_v2",
+        PANOPTIC_KINECT2,
+        None,
+        (1, 5),
+        (1.5, 4.5),
+        _PANOPTIC_ACTIONS,
+        world=2,
+        setting="panoptic",
+        devices=(("kinect_v2", 1.0),),
+        joints="panoptic",
+        background_removed=0.0,
+        crop_feet=0.0,
+        identity_pool=256,
     ),
 }
 
@@ -166,6 +221,11 @@ def _actions(rng: np.random.Generator, preset: ScenePreset, n: int) -> list[str]
 
 def sample_scene(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
     """Draw the camera, the surroundings and the people's placement of one frame."""
+    if preset.world != 1:
+        raise ConfigError(
+            f"sample_scene draws world-1 scenes; {preset.name!r} is a world-{preset.world} "
+            "preset (see rposelib.synth.rooms.sample_room)"
+        )
     if preset.name == "itop":
         return _itop(preset, rng)
     if preset.name == "panoptic":
