@@ -180,9 +180,10 @@ def test_v2_frames_keep_the_frame_contract(itop_v2) -> None:
         assert p.joints3d.shape == (15, 3) and p.visible.dtype == bool
         assert p.mask.sum() > 200
         if frame.meta["background_removed"]:
-            assert np.all(frame.depth[instance == 0][::7] == 0) or (
-                (frame.depth > 0) & (instance == 0)
-            ).mean() < 0.01
+            assert (
+                np.all(frame.depth[instance == 0][::7] == 0)
+                or ((frame.depth > 0) & (instance == 0)).mean() < 0.01
+            )
 
 
 def test_v2_frames_are_deterministic() -> None:

@@ -1,10 +1,11 @@
 """Speed of the synthetic generator (rposelib.synth), sensor model included.
 
 Prints a table of frames per second per preset (wall clock and process CPU
-time) and where the time goes. The CPU figure counts every thread of the
-process, so it is a fair view of the cost on a shared machine; the wall figure
-is what a user waits. Targets (issue 2): >= 100 ``itop`` and >= 30
-``panoptic`` frames/s on a 2-core CPU.
+time) and where the time goes, for every preset (the first world and the
+realistic ``*_v2`` one). The CPU figure counts every thread of the process, so
+it is a fair view of the cost on a shared machine; the wall figure is what a
+user waits. Targets (issues 2 and 15): >= 100 ITOP-like and >= 30
+Panoptic-like frames/s on a 2-core CPU.
 
 Usage::
 
@@ -17,7 +18,7 @@ import argparse
 import os
 import time
 
-from rposelib.synth import make_frame
+from rposelib.synth import PRESETS, make_frame
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
@@ -40,6 +41,7 @@ def _measure(preset: str, n: int, seed: int = 1) -> dict:
 def run(quick: bool = False) -> str:
     """Measure both presets and return the table as text."""
     n = {"itop": 60, "panoptic": 30} if quick else {"itop": 400, "panoptic": 150}
+    settings = {name: pre.setting for name, pre in PRESETS.items()}
     try:
         load = "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
     except OSError:  # pragma: no cover
@@ -52,13 +54,14 @@ def run(quick: bool = False) -> str:
         "scene+pose+mesh | background | raycast people | merge+visibility | sensor model |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for preset in ("itop", "panoptic"):
-        r = _measure(preset, n[preset])
+    for preset, setting in settings.items():
+        r = _measure(preset, n[setting])
         st = {k: 1000 * v / r["n"] for k, v in r["stages"].items()}
         ms = st.get
         lines.append(
             f"| {preset} | {r['n']} | {r['people'] / r['n']:.1f} | {r['n'] / r['wall']:.1f} | "
-            f"{r['n'] / r['cpu']:.1f} | {TARGETS[preset]:.0f} | {ms('scene+pose+mesh', 0.0):.2f} | "
+            f"{r['n'] / r['cpu']:.1f} | {TARGETS[setting]:.0f} | "
+            f"{ms('scene+pose+mesh', 0.0):.2f} | "
             f"{ms('background', 0.0):.2f} | {ms('raycast people', 0.0):.2f} | "
             f"{ms('merge+visibility', 0.0):.2f} | {ms('sensor model', 0.0):.2f} |"
         )

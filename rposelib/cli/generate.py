@@ -16,6 +16,7 @@ from tqdm.auto import tqdm
 
 from rposelib.datasets.shards import write_shards
 from rposelib.synth.generate import check_generate_args, iter_frames
+from rposelib.synth.scene import PRESETS
 
 __all__ = ["register", "run_generate"]
 
@@ -28,7 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Render synthetic depth frames (rposelib.synth) and write them as "
         "rposelib-shard-v1 .npz files (rposelib.datasets.shards).",
     )
-    p.add_argument("--preset", required=True, choices=["itop", "panoptic"], help="scene preset")
+    p.add_argument(
+        "--preset",
+        required=True,
+        choices=sorted(PRESETS),
+        help="scene preset: itop, panoptic (the first world, what the shipped models were "
+        "trained on) or itop_v2, panoptic_v2 (the realistic world)",
+    )
     p.add_argument("--frames", required=True, type=int, help="number of frames (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", required=True, type=Path, help="output folder for the shards")
