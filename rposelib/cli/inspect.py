@@ -16,11 +16,11 @@ def register(subparsers: Any) -> None:
     """Add ``rpose inspect`` to the CLI."""
     p = subparsers.add_parser(
         "inspect",
-        help="summarise a dataset (ITOP, CMU Panoptic Kinect, single depth file, shards)",
+        help="summarise a dataset (ITOP, CMU Panoptic Kinect, UTD-MHAD, depth file, shards)",
         description=(
             "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
-            "Panoptic sequence folder, a depth file (.npy/.mat/.png/depthdata.dat) or a "
-            "synthetic shard folder."
+            "Panoptic sequence folder, a UTD-MHAD folder or aA_sS_tT_{depth,skeleton}.mat "
+            "file, a depth file (.npy/.mat/.png/depthdata.dat) or a synthetic shard folder."
         ),
     )
     p.add_argument("path", help="file or folder")
@@ -28,7 +28,8 @@ def register(subparsers: Any) -> None:
         "--camera",
         choices=("itop", "panoptic"),
         default=None,
-        help="camera preset for a single depth file (default: by image size)",
+        help="camera preset for a single depth file (default: by image size) or UTD-MHAD "
+        "(default: itop)",
     )
     p.add_argument(
         "--units",

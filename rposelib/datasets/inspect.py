@@ -6,6 +6,11 @@ Layouts recognised (first match wins):
   pair is looked up beside it), or a folder holding such pairs;
 * a CMU Panoptic sequence folder (it has ``kinect_shared_depth/``), or a single
   ``depthdata.dat``;
+* a UTD-MHAD file ``aA_sS_tT_depth.mat`` or ``aA_sS_tT_skeleton.mat`` (its
+  partner is looked up beside it or in the sibling ``Depth/``/``Skeleton/``
+  folder), or a folder holding such files (itself or one level down, e.g. the
+  release's ``Depth/`` and ``Skeleton/``); files without their partner are
+  skipped and listed;
 * a single depth file ``.npy`` / ``.mat`` / ``.png``;
 * any other folder (or an ``.npz`` file): synthetic shards, read with
   :func:`rposelib.datasets.shards.load_frames`.
@@ -23,11 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from rposelib.camera import PANOPTIC_KINECT2
+from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, get_camera
 from rposelib.datasets.files import DEPTH_SUFFIXES, read_depth_file
 from rposelib.datasets.itop import ITOP_SPLITS, ITOP_VIEWS, ITOPDataset, itop_paths
 from rposelib.datasets.panoptic import PanopticKinectSequence, open_depthdata, read_depth_frame
 from rposelib.datasets.shards import load_frames
+from rposelib.datasets.utd import UTDDataset, is_utd_path, parse_utd_name
 from rposelib.errors import DataFormatError
 from rposelib.skeleton import NUM_JOINTS
 
@@ -167,6 +173,25 @@ def _inspect_dat(path: Path, max_frames: int) -> dict:
     return out
 
 
+def _inspect_utd(ds: UTDDataset, source: str, max_frames: int) -> dict:
+
+    frames = [ds[int(i)] for i in _sample(len(ds), max_frames)]
+    keys = ds.sequence_keys()
+    out = _frames_summary(frames, "UTD-MHAD (Kinect v1)", source, len(ds))
+    out["sequences"] = {
+        "count": len(keys),
+        "actions": sorted({k[0] for k in keys}),
+        "subjects": sorted({k[1] for k in keys}),
+        "trials": sorted({k[2] for k in keys}),
+    }
+    out["report"] = ds.report
+    return out
+
+
+def _utd_camera(camera: str | None):
+    return ITOP_XTION if camera is None else get_camera(camera)
+
+
 def inspect_path(
     path: str | Path,
     camera: str | None = None,
@@ -180,6 +205,10 @@ def inspect_path(
     if not p.exists():
         raise DataFormatError(f"{p}: no such file or folder")
     if p.is_file():
+        if parse_utd_name(p) is not None:
+            ds = UTDDataset.from_file(p, camera=_utd_camera(camera))
+            src = f"{ds.depth_paths[0]} + {ds.skeleton_paths[0].name}"
+            return _inspect_utd(ds, src, max_frames)
         if p.suffix == ".h5":
             pairs = _itop_pairs(p)
             if not pairs:
@@ -207,6 +236,9 @@ def inspect_path(
     if pairs:
         parts = [_inspect_itop(d, l, max_frames) for d, l in pairs]
         return parts[0] if len(parts) == 1 else {"layout": "ITOP folder", "parts": parts}
+    if is_utd_path(p):
+        ds = UTDDataset.from_folder(p, strict=False, camera=_utd_camera(camera))
+        return _inspect_utd(ds, str(p), max_frames)
     return _inspect_shards(p, max_frames)
 
 
@@ -225,6 +257,13 @@ def format_summary(s: dict[str, Any]) -> str:
         return "\n\n".join(format_summary(part) for part in s["parts"])
     lines = [f"layout:        {s['layout']}", f"source:        {s['source']}"]
     lines.append(f"frames:        {s['frames']}")
+    if "sequences" in s:
+        q = s["sequences"]
+        lines.append(
+            f"sequences:     {q['count']} (actions {_ranges(q['actions'])}, subjects "
+            f"{_ranges(q['subjects'])}, trials {_ranges(q['trials'])}); skeleton frame t "
+            "paired with depth frame t + 1"
+        )
     ppf = s.get("people_per_frame")
     note = " (in the frames read)" if s.get("people_from_frames_read") else ""
     if ppf:
@@ -267,3 +306,15 @@ def format_summary(s: dict[str, Any]) -> str:
     else:
         lines.append("skipped:       nothing")
     return "\n".join(lines)
+
+
+def _ranges(values: list[int]) -> str:
+    """``[1, 2, 3, 5]`` -> ``"1-3, 5"``."""
+    runs: list[list[int]] = []
+    for v in values:
+        if runs and runs[-1][1] == v - 1:
+            runs[-1][1] = v
+        else:
+            runs.append([v, v])
+    out = [f"{a}" if a == b else f"{a}-{b}" for a, b in runs]
+    return ", ".join(out) if out else "none"

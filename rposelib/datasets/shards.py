@@ -529,13 +529,21 @@ def load_tiny(name: str) -> list[Frame]:
 
 
 def frames_from_spec(spec: str | Path) -> list[Frame]:
-    """Frames of a shard folder, or of an embedded tiny set named in :data:`TINY_DATASETS`.
+    """Frames of a shard folder, of an embedded tiny set named in :data:`TINY_DATASETS`, or
+    of a UTD-MHAD folder or ``aA_sS_tT_{depth,skeleton}.mat`` file (every frame, in memory:
+    ~0.3 MB each; use :class:`rposelib.datasets.utd.UTDDataset` to filter or stream).
 
     Raises:
         ConfigError: ``spec`` is neither an existing folder nor a tiny set's name.
     """
     path = Path(spec)
     if path.exists():
+        # imported here: the UTD reader needs torch and scipy, which shards alone do not
+        from rposelib.datasets.utd import UTDDataset, is_utd_path
+
+        if is_utd_path(path) and not (path.is_dir() and any(path.glob("*.npz"))):
+            ds = UTDDataset.from_file(path) if path.is_file() else UTDDataset.from_folder(path)
+            return list(ds)
         return list(load_frames(path))
     if str(spec) in TINY_DATASETS:
         return list(load_tiny(str(spec)))

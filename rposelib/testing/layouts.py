@@ -9,20 +9,26 @@ tests fixtures with known ground truth:
   ``depthdata.dat`` bytes, ``kcalibration``/``ksynctables``/``synctables``/
   ``calibration`` JSON and ``hdPose3d_stage1_coco19/body3DScene_*.json``
   (layout as in :mod:`rposelib.datasets.panoptic`).
+* :func:`write_utd_sequence` -- a UTD-MHAD sequence, ``aA_sS_tT_depth.mat``
+  and ``aA_sS_tT_skeleton.mat`` as the release's MATLAB 5 files
+  (:func:`write_utd_arrays` for raw arrays, :func:`write_mat5` for the file
+  format; layout as in :mod:`rposelib.datasets.utd`).
 * :func:`write_depth_npy`, :func:`write_depth_png`, :func:`write_depth_mat` --
   single files as :func:`rposelib.datasets.files.read_depth_file` reads them.
 * :func:`simple_frames` -- small hand-made frames (stick people splatted into a
   depth image, known joints) for tests, seeded.
 
 Formats' precision, which a round trip must respect: ITOP depth is float16
-(spacing ~2 mm at 3 m), Panoptic depth and PNG are whole millimetres; joints
+(spacing ~2 mm at 3 m), Panoptic, UTD-MHAD depth and PNG are whole millimetres; joints
 are float32 metres in ITOP and full-precision JSON centimetres in Panoptic.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import struct
+import zlib
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import cv2
@@ -39,6 +45,17 @@ from rposelib.datasets.panoptic import (
     HD_INDEX_OFFSET,
     KinectCalibration,
 )
+from rposelib.datasets.utd import (
+    DEPTH_KEY,
+    DEPTH_SHAPE,
+    SDK_JOINT_NAMES,
+    SDK_TO_ITOP,
+    SKELETON_KEY,
+    SKELETON_LAG,
+    camera_to_sdk,
+    flip_depth,
+    utd_name,
+)
 from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import JOINT_INDEX, LIMB_ARRAY, NUM_JOINTS
@@ -49,6 +66,9 @@ __all__ = [
     "write_itop",
     "write_panoptic_sequence",
     "make_kinect_calibration",
+    "write_utd_sequence",
+    "write_utd_arrays",
+    "write_mat5",
     "write_depth_npy",
     "write_depth_png",
     "write_depth_mat",
@@ -513,6 +533,206 @@ def write_panoptic_sequence(
 def _dump(path: Path, doc: dict) -> None:
     with open(path, "w", encoding="utf-8") as f:
         json.dump(doc, f)
+
+
+# -- UTD-MHAD ------------------------------------------------------------------------------------
+#: MAT-file v5 codes (MathWorks "MAT-File Format"): numpy dtype -> (miTYPE of the data, mxCLASS).
+_MAT5_TYPES = {
+    np.dtype(np.int8): (1, 8),
+    np.dtype(np.uint8): (2, 9),
+    np.dtype(np.int16): (3, 10),
+    np.dtype(np.uint16): (4, 11),
+    np.dtype(np.int32): (5, 12),
+    np.dtype(np.uint32): (6, 13),
+    np.dtype(np.float32): (7, 7),
+    np.dtype(np.float64): (9, 6),
+    np.dtype(np.int64): (12, 14),
+    np.dtype(np.uint64): (13, 15),
+}
+_MX_DOUBLE = 6
+#: The header timestamp the fixtures write (fixed, so the files are reproducible).
+MAT5_CREATED = "Thu Jan  1 00:00:00 2015"
+
+
+def _mat5_element(mi_type: int, data: bytes) -> bytes:
+    return struct.pack("<II", mi_type, len(data)) + data + b"\0" * ((-len(data)) % 8)
+
+
+def write_mat5(
+    path: str | Path,
+    variables: Mapping[str, np.ndarray],
+    *,
+    as_double: bool = True,
+    platform: str = "PCWIN64",
+    created: str = MAT5_CREATED,
+) -> Path:
+    """Write a MATLAB 5 MAT-file the way MATLAB's ``save`` writes the UTD-MHAD release.
+
+    Layout (MathWorks "MAT-File Format", version 5): a 128-byte header (text
+    ``MATLAB 5.0 MAT-file, Platform: <platform>, Created on: <created>``
+    padded with spaces to 116 bytes, 8 zero bytes of subsystem offset, version
+    0x0100, endian mark ``IM``), then per variable one zlib-compressed
+    (``miCOMPRESSED``, level 6) ``miMATRIX`` element: array flags, dimensions
+    (``int32``), name, real part. The real part is stored in the array's own
+    numpy type; with ``as_double`` the array's MATLAB class is ``double``
+    whatever that type is. That is what the release's files hold: ``d_depth``
+    is a ``double`` array stored as ``uint16`` (MATLAB keeps whole numbers in
+    the smallest integer type) and ``d_skel`` a ``double`` array stored as
+    double. ``scipy.io.loadmat`` returns the stored type. Data are written in
+    MATLAB's column-major order.
+
+    Args:
+        path: the file to write.
+        variables: name -> numeric array (any shape; as MATLAB does, a 1D array
+            is written as a 1xN row and trailing singleton dimensions beyond
+            the second are dropped, so (240, 320, 1) is stored as (240, 320)).
+        as_double: class ``double`` (True, the release) or the class of the
+            stored type (False).
+
+    Returns:
+        ``path``.
+    """
+    path = Path(path)
+    text = f"MATLAB 5.0 MAT-file, Platform: {platform}, Created on: {created}".encode("ascii")
+    if len(text) > 116:
+        raise ValueRangeError(f"MAT-file header text is {len(text)} bytes, at most 116 fit")
+    out = [text.ljust(116, b" ") + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"]
+    for name, value in variables.items():
+        a = np.asarray(value)
+        if a.ndim < 2:
+            a = a.reshape(1, -1)
+        while a.ndim > 2 and a.shape[-1] == 1:  # MATLAB drops trailing singleton dimensions
+            a = a[..., 0]
+        if a.dtype == bool:
+            a = a.astype(np.uint8)
+        if a.dtype.newbyteorder("<") not in _MAT5_TYPES:
+            raise ValueRangeError(
+                f"write_mat5: variable {name!r} has dtype {a.dtype}; expected a numeric type "
+                f"({sorted(str(d) for d in _MAT5_TYPES)})"
+            )
+        mi_type, mx_class = _MAT5_TYPES[a.dtype.newbyteorder("<")]
+        if as_double:
+            mx_class = _MX_DOUBLE
+        body = (
+            _mat5_element(6, struct.pack("<II", mx_class, 0))
+            + _mat5_element(5, struct.pack(f"<{a.ndim}i", *a.shape))
+            + _mat5_element(1, name.encode("ascii"))
+            + _mat5_element(mi_type, a.astype(a.dtype.newbyteorder("<")).tobytes(order="F"))
+        )
+        matrix = struct.pack("<II", 14, len(body)) + body
+        packed = zlib.compress(matrix, 6)
+        out.append(struct.pack("<II", 15, len(packed)) + packed)
+    path.write_bytes(b"".join(out))
+    return path
+
+
+def write_utd_arrays(
+    out_dir: str | Path,
+    d_depth: np.ndarray,
+    d_skel: np.ndarray,
+    action: int = 1,
+    subject: int = 1,
+    trial: int = 1,
+    *,
+    depth_key: str = DEPTH_KEY,
+    skeleton_key: str = SKELETON_KEY,
+) -> tuple[Path, Path]:
+    """Write raw UTD-MHAD arrays, as given, to ``aA_sS_tT_{depth,skeleton}.mat`` in ``out_dir``.
+
+    No check or conversion: ``d_depth`` should be (240, 320, T) uint16
+    millimetres (raw: mirrored, as the Kinect v1 delivers it) and ``d_skel``
+    (20, 3, T) float64 metres in the Kinect SDK order and axes, but any array
+    is written, so that tests can make bad files. Both are MATLAB ``double``
+    variables in the release's layout (:func:`write_mat5`).
+
+    Returns:
+        (depth path, skeleton path).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dpath = out_dir / utd_name(action, subject, trial, "depth")
+    spath = out_dir / utd_name(action, subject, trial, "skeleton")
+    write_mat5(dpath, {depth_key: d_depth})
+    write_mat5(spath, {skeleton_key: d_skel})
+    return dpath, spath
+
+
+def sdk_skeleton(joints3d: np.ndarray) -> np.ndarray:
+    """ITOP-15 camera-frame joints (15, 3) -> a plausible 20-joint Kinect SDK skeleton (20, 3).
+
+    The 15 mapped joints are exact (:func:`rposelib.datasets.utd.camera_to_sdk`
+    of them, float32 values as the SDK gives); the five SDK joints ITOP has no
+    counterpart for are made up: hip_center the mid-hip point, wrists 80% of
+    the way from elbow to hand, feet 8 cm in front of (towards the camera) and
+    4 cm below the ankles. The reader ignores those five.
+    """
+    j = np.asarray(joints3d, dtype=np.float32)
+    if j.shape != (NUM_JOINTS, 3):
+        raise ShapeError(f"joints3d has shape {j.shape}, expected ({NUM_JOINTS}, 3)")
+    idx = JOINT_INDEX
+    extra = {
+        "hip_center": 0.5 * (j[idx["R_Hip"]] + j[idx["L_Hip"]]),
+        "left_wrist": 0.2 * j[idx["L_Elbow"]] + 0.8 * j[idx["L_Hand"]],
+        "right_wrist": 0.2 * j[idx["R_Elbow"]] + 0.8 * j[idx["R_Hand"]],
+        "left_foot": j[idx["L_Foot"]] + np.array([0.0, 0.04, -0.08]),
+        "right_foot": j[idx["R_Foot"]] + np.array([0.0, 0.04, -0.08]),
+    }
+    out = np.zeros((len(SDK_JOINT_NAMES), 3), np.float32)
+    out[SDK_TO_ITOP] = j
+    for name, p in extra.items():
+        out[SDK_JOINT_NAMES.index(name)] = p
+    return camera_to_sdk(out)
+
+
+def write_utd_sequence(
+    frames: Sequence[Frame],
+    out_dir: str | Path,
+    action: int = 1,
+    subject: int = 1,
+    trial: int = 1,
+) -> tuple[Path, Path]:
+    """Write frames as one UTD-MHAD sequence, in the release's layout.
+
+    The inverse of :class:`rposelib.datasets.utd.UTDDataset`: ``n`` frames
+    become a sequence of ``T = n + 1`` depth and skeleton frames, because the
+    skeleton lags the depth by one frame. Frame ``i``'s depth (whole
+    millimetres, flipped back to the Kinect's mirrored view with
+    :func:`~rposelib.datasets.utd.flip_depth`) is depth frame ``i + 1`` and its
+    joints (:func:`sdk_skeleton`) are skeleton frame ``i``; the two unpaired
+    slots repeat a neighbour (depth frame 0 = frame 0's depth, skeleton frame
+    ``n`` = frame ``n - 1``'s joints; the reader drops both). Reading the
+    files back gives the frames' joints exactly (float32) and their depth
+    rounded to millimetres with column 0 set to 0 (it has no source column
+    after the flip).
+
+    Args:
+        frames: 240x320 frames with exactly one person each.
+        out_dir: folder to write into (created).
+        action, subject, trial: used in the file names.
+
+    Returns:
+        (``aA_sS_tT_depth.mat``, ``aA_sS_tT_skeleton.mat``) paths.
+    """
+    n = len(frames)
+    if n == 0:
+        raise ValueRangeError("write_utd_sequence needs at least one frame")
+    T = n + SKELETON_LAG
+    H, W = DEPTH_SHAPE
+    d_depth = np.zeros((H, W, T), np.uint16)
+    d_skel = np.zeros((len(SDK_JOINT_NAMES), 3, T), np.float64)
+    for i, f in enumerate(frames):
+        if f.camera.shape != DEPTH_SHAPE:
+            raise ShapeError(f"frame {i} has camera shape {f.camera.shape}, expected {DEPTH_SHAPE}")
+        if f.num_people != 1:
+            raise ValueRangeError(
+                f"frame {i} has {f.num_people} people; a UTD-MHAD frame holds exactly one"
+            )
+        mm = np.clip(np.rint(f.depth.astype(np.float64) * 1000.0), 0, 65535).astype(np.uint16)
+        d_depth[:, :, i + SKELETON_LAG] = flip_depth(mm)
+        d_skel[:, :, i] = sdk_skeleton(f.people[0].joints3d).astype(np.float64)
+    d_depth[:, :, :SKELETON_LAG] = d_depth[:, :, SKELETON_LAG : SKELETON_LAG + 1]
+    d_skel[:, :, n:] = d_skel[:, :, n - 1 : n]
+    return write_utd_arrays(out_dir, d_depth, d_skel, action, subject, trial)
 
 
 # -- single files ---------------------------------------------------------------------------------
