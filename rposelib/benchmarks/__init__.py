@@ -18,6 +18,7 @@ from rposelib.benchmarks import (
     lifting_guard,
     pipeline,
     pose2d,
+    realism,
     regressor,
     synth,
 )
@@ -30,6 +31,7 @@ BENCHMARKS: dict[str, ModuleType] = {
     "lifting_guard": lifting_guard,
     "pipeline": pipeline,
     "pose2d": pose2d,
+    "realism": realism,
     "regressor": regressor,
     "synth": synth,
 }

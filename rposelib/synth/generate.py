@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 from rposelib import skeleton as sk
 from rposelib.errors import ValueRangeError
 from rposelib.frames import Frame, Person
+from rposelib.synth.avatar import identity, pose_vertices, stack_shapes
 from rposelib.synth.body import (
     TEMPLATE_VERTICES,
     body_primitives,
@@ -43,8 +44,9 @@ from rposelib.synth.body import (
     lowest_points,
     primitive_mesh,
 )
-from rposelib.synth.poses import _rot, forward_kinematics, sample_pose_params
+from rposelib.synth.devices import get_device
 from rposelib.synth.labels import JointDefinition, get_joint_definition
+from rposelib.synth.poses import _rot, forward_kinematics, sample_pose_params
 from rposelib.synth.render import (
     render_background,
     render_meshes,
@@ -271,10 +273,6 @@ def _make_realistic(
     pre: ScenePreset, seed: int, index: int, clock: _Clock
 ) -> tuple[Frame, np.ndarray, np.ndarray]:
     """Frame ``index`` of a realistic (world 2) preset; see :func:`make_frame_and_render`."""
-    # TEMPORARY (until avatar/devices land): imported here so the package imports without them
-    from rposelib.synth.avatar import identity, pose_vertices, stack_shapes
-    from rposelib.synth.devices import get_device
-
     rng = np.random.default_rng([seed, index])
     room = sample_room(pre, rng)
     cam = pre.camera

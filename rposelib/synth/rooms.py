@@ -270,7 +270,9 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     tilt = _aim_tilt(h, dist, aim, rng)
     R, C = camera_pose(h, tilt)
     x = u(-0.3, 0.3) * dist / 3.0
-    back = dist + u(0.8, 3.0)
+    # the back wall: real ITOP rooms end 3.6-4.6 m from the camera (their 95th
+    # depth percentile is about 4.1 m), at least half a metre behind the person
+    back = max(dist + u(0.5, 1.2), u(3.6, 4.6))
     left, right = -u(1.5, 3.5), u(1.5, 3.5)
     ceiling = u(2.5, 3.2)
     planes = [
@@ -304,7 +306,9 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
             else:
                 c = np.array([u(left + foot, right - foot), 0.0, -u(1.0, min(back, 4.0) - foot)])
                 yaw = u(-180.0, 180.0)
-            if all(np.hypot(*(c - q)[[0, 2]]) > foot + r for q, r in taken):
+            if all(np.hypot(*(c - q)[[0, 2]]) > foot + r for q, r in taken) and not (
+                _in_corridor(c, foot, person, C)
+            ):
                 pieces.add(kind, parts, c, yaw, refl)
                 taken.append((c, foot))
                 break
@@ -338,6 +342,15 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
         framing="cropped" if cropped else "full",
         device=_device(preset, rng),
     )
+
+
+def _in_corridor(c: np.ndarray, foot: float, person: np.ndarray, cam: np.ndarray) -> bool:
+    """Whether a piece at ``c`` would stand between the camera and the person (floor plane)."""
+    a, b = cam[[0, 2]], person[[0, 2]]
+    ab = b - a
+    t = float(np.clip(np.dot(c[[0, 2]] - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    gap = np.linalg.norm(c[[0, 2]] - (a + t * ab))
+    return bool(t < 1.0 and gap < foot + 0.35)
 
 
 def _device(preset: ScenePreset, rng: np.random.Generator) -> str:
