@@ -21,7 +21,7 @@ from rposelib.synth.render import render_background, render_surroundings
 from rposelib.synth.rooms import FURNITURE, furniture_boxes, sample_room
 from rposelib.synth.scene import camera_pose, sample_scene
 
-# -- oriented boxes and reflectance -----------------------------------------------------------------
+# -- oriented boxes and reflectance ---------------------------------------------------------------
 
 
 def _room_pose():
@@ -109,7 +109,7 @@ def test_rooms_are_deterministic_and_within_their_ranges() -> None:
         sample_scene(pan, np.random.default_rng(0))
 
 
-# -- labels -----------------------------------------------------------------------------------------
+# -- labels ---------------------------------------------------------------------------------------
 
 
 def _label_limbs(definition: str, n: int = 400) -> dict[str, float]:
@@ -161,7 +161,7 @@ def test_panoptic_torso_is_the_hip_centre_and_head_the_ears() -> None:
         get_joint_definition("coco")
 
 
-# -- the realistic presets end to end ---------------------------------------------------------------
+# -- the realistic presets end to end -------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +170,7 @@ def itop_v2():
 
 
 def test_v2_frames_keep_the_frame_contract(itop_v2) -> None:
-    for frame, clean, instance in itop_v2:
+    for frame, _clean, instance in itop_v2:
         assert frame.depth.dtype == np.float32 and frame.depth.shape == (240, 320)
         assert np.all(np.isfinite(frame.depth)) and frame.depth.min() >= 0
         np.testing.assert_array_equal(np.rint(frame.depth * 1000) / 1000, frame.depth)
