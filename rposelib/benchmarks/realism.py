@@ -53,13 +53,14 @@ from rposelib.synth.realism import (
     ReferenceFrame,
     frame_statistics,
     load_reference_frames,
+    reference_dir,
     summarise,
 )
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
 #: Where the real frames are looked for by default: ``../shared/real`` beside the checkout.
-DEFAULT_REAL = Path(__file__).resolve().parents[2].parent / "shared" / "real"
+DEFAULT_REAL = reference_dir()
 #: Seed of the synthetic streams measured.
 SEED = 0
 #: Frames per synthetic preset, by image size (default run, --quick).

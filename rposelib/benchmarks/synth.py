@@ -26,8 +26,20 @@ TARGETS = {"itop": 100.0, "panoptic": 30.0}
 
 
 def _measure(preset: str, n: int, seed: int = 1) -> dict:
+    """Time ``n`` frames of a preset; realistic presets are timed with their body pool built.
 
+    The realistic world draws each person from a pool of identities whose rest
+    meshes are built once per process (:func:`rposelib.synth.avatar.identity`);
+    the first pass over the frames builds the identities they use (its time is
+    reported as ``pool s``), the second is the steady state a long run sees.
+    """
     make_frame(preset, seed, 10_000)  # warm up (imports, caches)
+    pool = 0.0
+    if PRESETS[preset].world == 2:
+        t0 = time.perf_counter()
+        for i in range(n):
+            make_frame(preset, seed, i)
+        pool = time.perf_counter() - t0
     stages: dict[str, float] = {}
     people = 0
     w0, c0 = time.perf_counter(), time.process_time()
@@ -35,7 +47,7 @@ def _measure(preset: str, n: int, seed: int = 1) -> dict:
         f = make_frame(preset, seed, i, timings=stages)
         people += f.num_people
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-    return {"n": n, "wall": wall, "cpu": cpu, "stages": stages, "people": people}
+    return {"n": n, "wall": wall, "cpu": cpu, "stages": stages, "people": people, "pool": pool}
 
 
 def run(quick: bool = False) -> str:
@@ -51,8 +63,9 @@ def run(quick: bool = False) -> str:
         "stage times are wall ms per frame)",
         "",
         "| preset | frames | people/frame | wall frames/s | CPU frames/s | target | "
-        "scene+pose+mesh | background | raycast people | merge+visibility | sensor model |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "scene+pose+mesh | background | raycast people | merge+visibility | sensor model | "
+        "pool s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for preset, setting in settings.items():
         r = _measure(preset, n[setting])
@@ -63,7 +76,8 @@ def run(quick: bool = False) -> str:
             f"{r['n'] / r['cpu']:.1f} | {TARGETS[setting]:.0f} | "
             f"{ms('scene+pose+mesh', 0.0):.2f} | "
             f"{ms('background', 0.0):.2f} | {ms('raycast people', 0.0):.2f} | "
-            f"{ms('merge+visibility', 0.0):.2f} | {ms('sensor model', 0.0):.2f} |"
+            f"{ms('merge+visibility', 0.0):.2f} | {ms('sensor model', 0.0):.2f} | "
+            f"{r['pool']:.1f} |"
         )
     return "\n".join(lines)
 

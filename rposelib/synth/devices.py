@@ -151,7 +151,8 @@ def _smooth_normal(rng: np.random.Generator, H: int, W: int, cell: int) -> np.nd
     c = max(int(cell), 1)
     h, w = (H + c - 1) // c + 1, (W + c - 1) // c + 1
     cells = rng.standard_normal((h, w), dtype=_F32)
-    up = cv2.resize(cells, (w * c, h * c), interpolation=cv2.INTER_LINEAR)[:H, :W]
+    # straight to (H, W): contiguous, cells about ``c`` pixels apart
+    up = cv2.resize(cells, (W, H), interpolation=cv2.INTER_LINEAR)
     # bilinear interpolation shrinks the variance (to about 0.44 in 2D)
     up *= _F32(1.0 / 0.67)
     return up
@@ -179,33 +180,40 @@ def _probit(p: float) -> np.float32:
     return _F32(NormalDist().inv_cdf(p))
 
 
-def _speckle(rng: np.random.Generator, log_signal: np.ndarray, log_floor: float, width: float):
-    """Per-pixel dropouts, probability ``sigmoid((log_floor - log_signal) / width)``.
+def _speckle(
+    rng: np.random.Generator, ratio: np.ndarray, steepness: int, work: np.ndarray
+) -> np.ndarray:
+    """Per-pixel dropouts with probability ``1 / (1 + ratio ** steepness)``.
 
-    ``u < 1 / (1 + exp((log_signal - log_floor) / width))`` is tested as
-    ``u * exp(...) < 1 - u`` (one exponential, no division).
+    ``ratio`` is the received signal over the floor (1 = half drop out); the
+    test ``u < 1 / (1 + r**k)`` is evaluated as ``u * r**k < 1 - u`` (integer
+    power: multiplications only). Equivalent to a logistic in ``log r`` of
+    width ``1 / steepness``. ``ratio`` is overwritten; ``work`` is a float32
+    scratch array of the same shape.
 
     Returns:
         (H, W) bool, True = dropped.
     """
-    x = log_signal - _F32(log_floor)
-    x *= _F32(1.0 / max(width, 1e-3))
-    np.minimum(x, _F32(80.0), out=x)
-    np.exp(x, out=x)
-    u = rng.random(x.shape, dtype=_F32)
-    x *= u
-    u -= _F32(1.0)
-    return x < -u
+    np.minimum(ratio, _F32(1e6), out=ratio)
+    np.copyto(work, ratio)
+    for _ in range(int(steepness) - 1):
+        work *= ratio
+    u = rng.random(ratio.shape, dtype=_F32, out=ratio)
+    work *= u
+    np.subtract(_F32(1.0), u, out=u)
+    return work < u
 
 
-def _white(rng: np.random.Generator, H: int, W: int, sigma: float) -> np.ndarray:
+def _white(
+    rng: np.random.Generator, H: int, W: int, sigma: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """(H, W) float32 white noise, zero mean, standard deviation ``sigma`` (uniform).
 
     Uniform rather than Gaussian: numpy draws float32 uniforms several times
     faster, and after the correlated part and the quantisation the shape of
-    the per-pixel part does not show.
+    the per-pixel part does not show. ``out``: an (H, W) float32 array to fill.
     """
-    w = rng.random((H, W), dtype=_F32)
+    w = rng.random((H, W), dtype=_F32, out=out)
     w -= _F32(0.5)
     w *= _F32(sigma * np.sqrt(12.0))
     return w
@@ -306,9 +314,10 @@ class StructuredLight:
         edge_mix_prob: share of bled edge pixels that get a disparity
             interpolated between the two surfaces (the matcher's sub-pixel
             peak fit across an edge).
-        signal_floor: received dot brightness ``reflectance * cos / z**2``
-            (m^-2) at which half the readings drop out (the dark hair seen on
-            the real ITOP frames at 3 m drops out, a light wall at 4.2 m does not).
+        signal_floor: received dot brightness ``reflectance * cos**p / z**2``
+            (m^-2) at which half the readings drop out (very dark hair or cloth,
+            reflectance ~0.05, at 3 m; a light wall at 4.2 m keeps its readings,
+            as on the real ITOP frames).
         signal_width: width, in natural-log units, of the dropout transition.
         grazing_power: the dots' brightness goes as ``cos(incidence) ** grazing_power``
             (below Lambert's 1: the matcher needs contrast, not brightness, and
@@ -518,8 +527,9 @@ class TimeOfFlight:
             within ~25 degrees of the axis, dark corners beyond ~40 degrees).
         signal_floor: received amplitude ``reflectance * cos(incidence) *
             illumination / z**2`` (m^-2) at which half the pixels drop out.
-        signal_width: width, in natural-log units, of the dropout transition
-            (per-pixel speckle: the phase unwrapping fails pixel by pixel).
+        signal_steepness: the share dropped is ``1 / (1 + (signal / signal_floor)
+            ** signal_steepness)`` per pixel (per-pixel speckle: the phase
+            unwrapping fails pixel by pixel; 3 = a logistic of width 1/3 in log signal).
         grazing_power: amplitude ``~ cos(incidence) ** grazing_power`` (Lambert: 1).
         jump_abs_m, jump_rel: a depth jump is larger than ``jump_abs_m + jump_rel * z``
             between neighbours (what the flying-pixel filter looks for).
@@ -546,7 +556,7 @@ class TimeOfFlight:
     illum_radius: float = 0.65
     illum_exponent: float = 4.0
     signal_floor: float = 0.006
-    signal_width: float = 0.3
+    signal_steepness: int = 3
     grazing_power: float = 1.0
     jump_abs_m: float = 0.05
     jump_rel: float = 0.02
@@ -567,14 +577,14 @@ class TimeOfFlight:
         """This device with its ``jitter`` parameters drawn for one frame (uniform in range)."""
         return _jitter(self, rng)
 
-    def _log_illumination(self, camera: Camera) -> np.ndarray:
-        """(H, W) float32: minus the log of the relative illumination of each pixel."""
-        key = (camera, self.illum_radius, self.illum_exponent)
+    def _log_illumination(self, camera: Camera, stride: int = 1) -> np.ndarray:
+        """Minus the log of the relative illumination at every ``stride``-th pixel (float32)."""
+        key = (camera, stride, self.illum_radius, self.illum_exponent)
         cached = _ILLUM_CACHE.get(key)
         if cached is None:
-            xs = ((np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx) ** 2
-            ys = ((np.arange(camera.height, dtype=np.float64) - camera.cy) / camera.fy) ** 2
-            tan2 = ys[:, None] + xs[None, :]
+            u = np.arange(0, camera.width, stride, dtype=np.float64)
+            v = np.arange(0, camera.height, stride, dtype=np.float64)
+            tan2 = ((v - camera.cy) / camera.fy)[:, None] ** 2 + ((u - camera.cx) / camera.fx) ** 2
             cached = ((tan2 / self.illum_radius**2) ** (0.5 * self.illum_exponent)).astype(_F32)
             cached.setflags(write=False)
             if len(_ILLUM_CACHE) > 16:
@@ -646,57 +656,66 @@ class TimeOfFlight:
         """
         z, refl = _check_inputs(f"{self.name}.apply", clean, rng, camera, reflectance)
         H, W = z.shape
+        # (large temporaries are reused through ``out=``: fresh pages cost more
+        # than the arithmetic on them)
         hit = z > 0
-        zf = (~hit).astype(_F32)  # nothing hit: far away (100 m)
-        zf *= _F32(100.0)
-        zf += z
+        zf = z.copy()  # nothing hit: far away (100 m)
+        np.copyto(zf, _F32(100.0), where=~hit)
         # 1. depth jumps: mixed pixels, then the on-board flying-pixel filter
         thr = zf * _F32(self.jump_rel)
         thr += _F32(self.jump_abs_m)
         mn3 = cv2.erode(zf, _K3)
         mx3 = cv2.dilate(zf, _K3)
-        jump = mx3 - mn3 > thr
+        buf = np.subtract(mx3, mn3)
+        jump = buf > thr
+        # everything else of this step happens within 2 px of a jump: work on those pixels
+        near = cv2.dilate(jump.view(np.uint8), _K5)
+        cand = np.flatnonzero(near)
+        zf_c, mn_c, mx_c = zf.reshape(-1)[cand], mn3.reshape(-1)[cand], mx3.reshape(-1)[cand]
+        thr_c = thr.reshape(-1)[cand]
+        hit_c = hit.reshape(-1)[cand]
         zm = z.copy()
-        idx = np.flatnonzero(jump & hit & (mx3 < _F32(99.0)))
+        sel = jump.reshape(-1)[cand] & hit_c & (mx_c < _F32(99.0))
+        idx = cand[sel]
         u = rng.random(len(idx), dtype=_F32)
         keep = u < self.mix_prob
-        idx, u = idx[keep], u[keep]
+        idx, u, lo, hi = idx[keep], u[keep], mn_c[sel][keep], mx_c[sel][keep]
         if len(idx):  # footprint shares: depth uniformly between the two surfaces
-            lo, hi = mn3.reshape(-1)[idx], mx3.reshape(-1)[idx]
             zm.reshape(-1)[idx] = lo + u * _F32(1.0 / self.mix_prob) * (hi - lo)
-        bg2 = zf - cv2.erode(zf, _K5) > thr  # within 2 px beyond a nearer surface
-        fg1 = mx3 - zf > thr  # within 1 px before a farther one
-        cand = np.flatnonzero((bg2 | fg1) & hit)
-        u = rng.random(len(cand), dtype=_F32)
-        limit = np.where(bg2.reshape(-1)[cand], _F32(self.filter_bg), _F32(self.filter_fg))
+        e5_c = cv2.erode(zf, _K5, dst=buf).reshape(-1)[cand]
+        bg2 = zf_c - e5_c > thr_c  # within 2 px beyond a nearer surface
+        fg1 = mx_c - zf_c > thr_c  # within 1 px before a farther one
+        sel = (bg2 | fg1) & hit_c
+        u = rng.random(int(sel.sum()), dtype=_F32)
+        limit = np.where(bg2[sel], _F32(self.filter_bg), _F32(self.filter_fg))
         valid = hit.copy()
-        valid.reshape(-1)[cand[u < limit]] = False
-        # 2. received signal: reflectance, incidence, illumination, distance, multipath;
-        # incidence and multipath vary smoothly: evaluated on a half-resolution grid
+        valid.reshape(-1)[cand[sel][u < limit]] = False
+        # 2. received amplitude reflectance * cos(incidence) * illumination / z**2, less
+        # where multipath spoils the phase; incidence, illumination and multipath vary
+        # smoothly and are evaluated on a half-resolution grid
         zh = np.ascontiguousarray(zf[::2, ::2])
         geo = np.log1p(_slope2(zh, 0.5 * camera.fx))
         geo *= _F32(-0.5 * self.grazing_power)  # log cos(incidence) ** power
         exc = self._concavity(zh, hit[::2, ::2], jump[::2, ::2], self.multipath_window_px // 2)
         geo -= exc * _F32(1.0 / max(self.multipath_drop_m, 1e-6))
+        geo -= self._log_illumination(camera, 2)
+        np.exp(geo, out=geo)
         size = (2 * zh.shape[1], 2 * zh.shape[0])
-        logs = cv2.resize(geo, size, interpolation=cv2.INTER_NEAREST)[:H, :W]
-        excess = cv2.resize(exc, size, interpolation=cv2.INTER_LINEAR)[:H, :W]
-        logs -= _F32(2.0) * np.log(zf)
-        if refl is None:
-            logs += _F32(np.log(0.5))
-        else:
-            logs += np.log(np.maximum(refl, _F32(1e-3)))
-        logs -= self._log_illumination(camera)
-        valid &= ~_speckle(rng, logs, float(np.log(self.signal_floor)), self.signal_width)
-        # 3. noise ~ 1/sqrt(signal) (correlated + white), multipath bias
-        sigma = np.subtract(_F32(np.log(0.5)), logs, out=logs)
-        sigma *= _F32(0.5)
-        np.exp(sigma, out=sigma)
-        sigma *= _F32(self.sigma_ref_m)
+        amp = cv2.resize(geo, size, dst=mn3, interpolation=cv2.INTER_NEAREST)[:H, :W]
+        excess = cv2.resize(exc, size, dst=thr, interpolation=cv2.INTER_LINEAR)[:H, :W]
+        amp *= refl if refl is not None else _F32(0.5)
+        np.multiply(zf, zf, out=mx3)
+        amp /= mx3
+        np.maximum(amp, _F32(1e-9), out=amp)
+        np.multiply(amp, _F32(1.0 / self.signal_floor), out=buf)
+        valid &= ~_speckle(rng, buf, self.signal_steepness, mx3)
+        # 3. noise sigma_ref * sqrt(amp_ref / amp) (correlated + white), multipath bias
+        sigma = np.sqrt(amp, out=amp)
+        np.divide(_F32(self.sigma_ref_m * np.sqrt(0.5)), sigma, out=sigma)
         np.minimum(sigma, _F32(self.sigma_max_m), out=sigma)
         noise = _smooth_normal(rng, H, W, self.corr_cell_px)
         noise *= _F32(np.sqrt(self.noise_corr))
-        noise += _white(rng, H, W, np.sqrt(1.0 - self.noise_corr))
+        noise += _white(rng, H, W, np.sqrt(1.0 - self.noise_corr), out=buf)
         noise *= sigma
         noise += zm
         excess *= _F32(self.multipath_gain)
@@ -723,14 +742,15 @@ XTION_ITOP = StructuredLight(
     jitter=(
         ("sigma_disp_corr", 0.06, 0.10),
         ("sigma_disp_white", 0.02, 0.04),
-        ("bleed_px", 1.5, 2.0),
+        ("bleed_px", 1.6, 2.0),
         ("signal_floor", 0.004, 0.008),
     ),
 )
-#: Kinect v1 of UTD-MHAD (320x240). Kinect for Windows SDK default range 0.8-4.0 m;
-#: the UTD frames were flipped left-right, so the projector, at +x of the IR
-#: camera on the device, appears at -x here too (uncertain: the background is
-#: removed, so no shadow on it can be measured).
+#: Kinect v1 of UTD-MHAD (320x240). Kinect for Windows SDK default range 0.8-4.0 m
+#: (4.0-4.5 m per frame). Noise tuned to the real UTD body noise (12.9 mm). The
+#: projector side is taken from the Xtion (same PrimeSense layout; the UTD frames
+#: were flipped left-right to ITOP's orientation): uncertain, since with the
+#: background removed no shadow on a wall can be measured.
 KINECT_V1_UTD = StructuredLight(
     name="kinect_v1",
     baseline_m=0.075,
@@ -743,7 +763,7 @@ KINECT_V1_UTD = StructuredLight(
     jitter=(
         ("sigma_disp_corr", 0.055, 0.085),
         ("sigma_disp_white", 0.0, 0.01),
-        ("bleed_px", 1.5, 2.0),
+        ("bleed_px", 1.6, 2.0),
         ("signal_floor", 0.004, 0.008),
         ("max_range_m", 4.0, 4.5),
     ),

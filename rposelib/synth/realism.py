@@ -42,6 +42,7 @@ full frame, u along the width; camera frame OpenCV (x right, y down, z forward).
 from __future__ import annotations
 
 import math
+import os
 import re
 import zipfile
 from dataclasses import dataclass
@@ -83,6 +84,7 @@ __all__ = [
     "frame_statistics",
     "summarise",
     "load_reference_frames",
+    "reference_dir",
     "SENSORS",
 ]
 
@@ -772,6 +774,18 @@ def _read_utd_npz(path: Path, n_frames: int) -> list[ReferenceFrame]:
             )
         )
     return out
+
+
+def reference_dir() -> Path:
+    """Where the real reference frames are looked for.
+
+    ``$RPOSE_REAL_DIR`` when set, else ``../shared/real`` beside the checkout
+    (the folder may be missing: :func:`load_reference_frames` then gives ``[]``).
+    """
+    env = os.environ.get("RPOSE_REAL_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3] / "shared" / "real"
 
 
 def load_reference_frames(
