@@ -175,7 +175,7 @@ def test_tof_dropouts_grow_towards_the_periphery():
 def test_tof_dropouts_and_noise_grow_on_dark_material():
     clean = wall(CAM_TOF, 3.0)
     refl = np.full(CAM_TOF.shape, 0.8, np.float32)
-    refl[:, :256] = 0.06
+    refl[:, :256] = 0.03  # carbon-black cloth
     out = KINECT_V2_PANOPTIC.apply(clean, np.random.default_rng(0), CAM_TOF, refl)
     rows = slice(170, 240)
     dark, light = out[rows, 180:250], out[rows, 262:332]

@@ -97,7 +97,7 @@ def test_rooms_are_deterministic_and_within_their_ranges() -> None:
     for r in rooms:
         assert 0.7 <= r.cam_pos[1] <= 2.1
         d = np.hypot(r.positions[0, 0], r.positions[0, 2])
-        assert 1.2 <= d <= 4.0
+        assert 1.7 <= d <= 3.6
         # no piece stands on the person's footprint (except an occluder in front)
         for c in r.box_centre:
             assert np.hypot(*(c - r.positions[0])[[0, 2]]) > 0.35

@@ -16,7 +16,12 @@ the ANSUR II survey's means at the ITOP-mean stature (Gordon et al., *2012
 Anthropometric Survey of U.S. Army Personnel*, 2014: bideltoid breadth about
 0.49 m in men and 0.43 m in women, chest breadth about 0.32 / 0.29 m, hip breadth
 about 0.35 / 0.37 m, chest depth about 0.25 m), scaled with the person's
-stature. Joints stay exactly where forward kinematics puts them; only the soft
+stature. The pelvis ellipsoid is narrower than that hip breadth because the tops
+of the thighs and the smooth union add to it; its half-width was set so that
+the rest meshes' hip width, clothes included, averages about 0.39 m (the
+first version's 0.43 m made the synthetic people 10-20% wider at the hips than
+the people of the real reference frames, see ``rpose bench realism``).
+Joints stay exactly where forward kinematics puts them; only the soft
 tissue around them changes. The body is an implicit surface: the polynomial
 smooth minimum (Quilez's ``smin``) of the signed distances of about 30 parts
 (tapered round cones with elliptical cross-sections, and ellipsoids) around the
@@ -59,8 +64,10 @@ the posed surface.
 
 **Near-infrared reflectance** (time-of-flight sensors work at 830-860 nm): skin
 0.45-0.6 (skin reflects strongly in the near infrared whatever its visible
-colour; Anderson & Parrish 1981), hair 0.05-0.3 (melanin absorbs), garments a
-mixture of dark (carbon-black dyes, 0.05-0.15) and ordinary fabrics (0.2-0.8),
+colour; Anderson & Parrish 1981), hair 0.1-0.35 (melanin absorbs less at 850 nm
+than in the visible), garments a mixture of a few dark ones (carbon-black dyes,
+0.06-0.15, one garment in ten: most textile dyes, dark ones included, are
+bright in the near infrared) and ordinary fabrics (0.2-0.8),
 shoes 0.05-0.5, bags 0.05-0.6, phones 0.05-0.15, cups 0.3-0.8, cardboard boxes
 0.45-0.7. Material labels per vertex are :data:`PARTS`.
 
@@ -508,15 +515,15 @@ def _traits(rng: np.random.Generator, shape: BodyShape) -> dict[str, float]:
         "waist_hw": (0.140 * m + 0.125 * fem) * (0.88 + 0.3 * b) * n(0.05),
         "waist_hd": (0.095 * m + 0.085 * fem) * (0.88 + 0.3 * b) * n(0.05),
         "belly": float(np.clip(b * _u(rng, 0.0, 1.2) + 0.1 * m, 0.0, 1.0)),
-        "hip_hw": (0.168 * m + 0.184 * fem) * (0.93 + 0.17 * b) * n(0.04),
+        "hip_hw": (0.132 * m + 0.146 * fem) * (0.93 + 0.17 * b) * n(0.04),
         "hip_hd": (0.100 * m + 0.108 * fem) * (0.9 + 0.2 * b) * n(0.05),
-        "buttock_r": (0.080 * m + 0.090 * fem) * (0.9 + 0.2 * b) * n(0.05),
+        "buttock_r": (0.070 * m + 0.079 * fem) * (0.9 + 0.2 * b) * n(0.05),
         "deltoid_r": (0.058 * m + 0.050 * fem) * girth,
         "deltoid_out": (0.012 * m + 0.004 * fem) * n(0.5),
         "neck_r": (0.056 * m + 0.048 * fem) * girth,
         "head": (1.0 * m + 0.96 * fem) * n(0.03),
         "arm_r": (0.047 * m + 0.043 * fem) * girth,
-        "thigh_r": (0.086 * m + 0.092 * fem) * girth,
+        "thigh_r": (0.073 * m + 0.079 * fem) * girth,
         "calf_r": (0.054 * m + 0.050 * fem) * girth,
         "foot_len": (0.265 * m + 0.245 * fem) * n(0.03),
     }
@@ -526,11 +533,11 @@ def _reflectances(rng: np.random.Generator, outfit: Outfit) -> np.ndarray:
     """(len(PARTS),) near-infrared reflectance per material of one person (module doc)."""
 
     def fabric() -> float:
-        return _u(rng, 0.05, 0.15) if rng.random() < 0.3 else _u(rng, 0.2, 0.8)
+        return _u(rng, 0.06, 0.15) if rng.random() < 0.1 else _u(rng, 0.2, 0.8)
 
     r = np.zeros(len(PARTS))
     r[_P["skin"]] = _u(rng, 0.45, 0.6)
-    r[_P["hair"]] = _u(rng, 0.05, 0.3)
+    r[_P["hair"]] = _u(rng, 0.1, 0.35)
     for name in ("top", "coat", "dress", "bottom"):
         r[_P[name]] = fabric()
     r[_P["shoes"]] = _u(rng, 0.05, 0.5)

@@ -739,6 +739,9 @@ XTION_ITOP = StructuredLight(
     projector_side=-1,
     max_range_m=4.24,
     dead_cols_left=3,
+    # flying pixels at > 0.3 m jumps: 12.7-15.4% on the real ITOP frames
+    # (rposelib.synth.realism); 0.08 gave 8% on itop_v2 frames, 0.35 gives ~13%
+    edge_mix_prob=0.35,
     jitter=(
         ("sigma_disp_corr", 0.06, 0.10),
         ("sigma_disp_white", 0.02, 0.04),
@@ -760,6 +763,7 @@ KINECT_V1_UTD = StructuredLight(
     sigma_disp_corr=0.07,
     sigma_disp_white=0.005,
     corr_cell_px=6,
+    edge_mix_prob=0.35,  # the Xtion's (same PrimeSense matcher)
     jitter=(
         ("sigma_disp_corr", 0.055, 0.085),
         ("sigma_disp_white", 0.0, 0.01),
@@ -771,9 +775,13 @@ KINECT_V1_UTD = StructuredLight(
 #: Kinect v2 of CMU Panoptic (512x424), readings up to 8 m (Panoptic's max 7.98 m).
 KINECT_V2_PANOPTIC = TimeOfFlight(
     name="kinect_v2",
+    # holes inside people: 0.05-1.1% on the real Panoptic frames; with the
+    # clothed bodies' reflectances a floor of 0.0045-0.0075 left 2.7%, 0.0025-0.0045
+    # ~1.6% but let through pixels with decimetres of noise; 0.0035-0.0055 keeps ~2%
+    signal_floor=0.0045,
     jitter=(
         ("sigma_ref_m", 0.002, 0.003),
-        ("signal_floor", 0.0045, 0.0075),
+        ("signal_floor", 0.0035, 0.0055),
         ("filter_bg", 0.72, 0.88),
         ("mix_prob", 0.7, 0.9),
         ("multipath_gain", 0.3, 0.7),

@@ -18,7 +18,9 @@ is ``nan``, never a made-up 0):
   in S, valid, and ``|difference| < 30 mm`` (at one pixel the surface slope
   mostly cancels; the cut keeps silhouette-internal edges out).
 * ``width_chest_m`` / ``width_hips_m``: metric width of S along the chest row
-  (2D midpoint of Neck and Torso) and the hip row (mean row of the two hips):
+  (the 2D point a quarter of the way from Neck to the hips' centre: the middle
+  of Neck and an ITOP-style Torso, and the same height on Panoptic-style labels,
+  whose Torso is the hips' centre) and the hip row (mean row of the two hips):
   the run of S pixels along that row that contains the column of the midpoint,
   times the median depth of the run's valid pixels divided by ``fx``. Only for
   people seen within +-40 degrees of frontal (2D shoulder distance, made metric
@@ -68,7 +70,6 @@ from rposelib.skeleton import (
     R_HIP,
     R_KNEE,
     R_SHOULDER,
-    TORSO,
 )
 
 __all__ = [
@@ -507,8 +508,10 @@ def person_statistics(
     if len(diff) >= _MIN_PAIRS:
         res["body_noise_mm"] = float(np.std(diff) * 1000.0)
     if _frontal(uv, j3, camera):
-        if np.all(np.isfinite(uv[[NECK, TORSO]])):
-            mid = 0.5 * (uv[NECK] + uv[TORSO])
+        if np.all(np.isfinite(uv[[NECK, R_HIP, L_HIP]])):
+            # a quarter of the way from the neck to the hips' centre: the chest
+            # whatever the dataset calls Torso (ITOP: mid-spine; Panoptic: the hips' centre)
+            mid = 0.75 * uv[NECK] + 0.125 * (uv[R_HIP] + uv[L_HIP])
             res["width_chest_m"] = _run_width(sil, d, mid[1], mid[0], camera.fx)
         if np.all(np.isfinite(uv[[R_HIP, L_HIP]])):
             mid = 0.5 * (uv[R_HIP] + uv[L_HIP])

@@ -14,15 +14,17 @@ Ranges (metres, degrees) and where they come from:
 * **ITOP-like rooms** (the real ITOP frames in ``../shared/real`` and the ITOP
   paper's description of its recording: an Asus Xtion on a tripod in offices
   and living rooms): the camera 0.7-2.1 m high and aimed at the person's body
-  with +-5 degrees of error; the person 1.4-4.0 m away (1.2-2.1 m in the
-  cropped framings); furniture 1-4 m from the camera, beside the person and,
-  in a third of the frames, between the camera and the person (a desk or a
-  chair hiding the legs); walls 0.8-3 m behind the person, so often beyond the
-  Xtion's 4.2 m range.
+  with +-5 degrees of error; the person 2.0-3.6 m away (1.7-2.8 m in the
+  cropped framings, where the camera is tilted so that the image's bottom edge
+  meets the person 0.15-0.5 m above the floor); furniture 1-4 m from the
+  camera, beside the person and, in a third of the frames, between the camera
+  and the person (a desk or a chair hiding the legs); the back wall 3.3-4.3 m
+  from the camera and at least 0.4 m behind the person, mostly within the
+  Xtion's 4.24 m range (the real ITOP frames' 95th depth percentile is 4.1 m).
 * **Panoptic-like dome** (the CMU Panoptic Studio: a geodesic dome of 5.49 m
   diameter whose panels hold cameras and speakers): a sphere of radius 2.7-3.0 m
-  cut by the floor, the Kinect v2 on its wall 1.3-2.3 m high looking at the
-  centre; in half of the frames a few props (chairs, tables, boxes) that the
+  cut by the floor, the Kinect v2 on its wall 1.3-2.3 m high looking across
+  the dome; in half of the frames a few props (chairs, tables, boxes) that the
   Panoptic sequences bring in.
 * **Reflectance** (near-infrared albedo, for the time-of-flight dropouts and the
   structured-light pattern's contrast): painted walls 0.5-0.85, floors
@@ -260,19 +262,22 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     cropped = rng.random() < preset.crop_feet
     removed = rng.random() < preset.background_removed
     if cropped:
-        dist = u(1.2, 2.1)
-        h = u(0.9, 1.7)
-        aim = u(1.0, 1.35)  # aimed at the chest: the shins or feet leave the image
+        # the image's bottom edge meets the person 0.15-0.5 m above the floor:
+        # the feet or the shins leave the image
+        dist = u(1.7, 2.8)
+        h = u(0.9, 1.6)
+        cut = u(0.15, 0.5)
+        half_fov = np.arctan2(preset.camera.height - preset.camera.cy, preset.camera.fy)
+        tilt = float(np.rad2deg(np.arctan2(h - cut, dist) - half_fov))
     else:
-        dist = u(max(1.4, preset.distance[0]), preset.distance[1])
+        dist = u(preset.distance[0], preset.distance[1])
         h = u(0.7, 2.1)
-        aim = u(0.75, 1.05)
-    tilt = _aim_tilt(h, dist, aim, rng)
+        tilt = _aim_tilt(h, dist, u(0.75, 1.05), rng)
     R, C = camera_pose(h, tilt)
     x = u(-0.3, 0.3) * dist / 3.0
-    # the back wall: real ITOP rooms end 3.6-4.6 m from the camera (their 95th
-    # depth percentile is about 4.1 m), at least half a metre behind the person
-    back = max(dist + u(0.5, 1.2), u(3.6, 4.6))
+    # the back wall: real ITOP rooms end within the Xtion's 4.24 m range (their
+    # 95th depth percentile is about 4.1 m), at least 0.4 m behind the person
+    back = max(dist + u(0.4, 1.0), u(3.3, 4.3))
     left, right = -u(1.5, 3.5), u(1.5, 3.5)
     ceiling = u(2.5, 3.2)
     planes = [
@@ -365,7 +370,9 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
     centre_h = u(0.8, 1.2)
     h = u(1.3, 2.3)
     horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - u(0.15, 0.35)
-    tilt = float(np.rad2deg(np.arctan2(h - 1.0, horiz)) + u(-3.0, 3.0))
+    # aimed at 1.3 m above the dome centre's floor (the Kinects of the Panoptic Studio look
+    # across the dome: about a third of their pixels lie beyond 4.5 m)
+    tilt = float(np.rad2deg(np.arctan2(h - 1.3, horiz)) + u(-3.0, 3.0))
     R, C = camera_pose(h, tilt)
     centre = np.array([0.0, centre_h, -horiz])
     planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]

@@ -114,7 +114,7 @@ PRESETS: dict[str, ScenePreset] = {
         ITOP_XTION,
         None,
         (1, 1),
-        (1.4, 4.0),
+        (2.0, 3.6),
         _ITOP_ACTIONS,
         world=2,
         setting="itop",
