@@ -18,7 +18,7 @@ Ranges (metres, degrees) and where they come from:
   cropped framings, where the camera is tilted so that the image's bottom edge
   meets the person 0.15-0.5 m above the floor); furniture 1-4 m from the
   camera, beside the person and, in a third of the frames, between the camera
-  and the person (a desk or a chair hiding the legs); the back wall 3.3-4.3 m
+  and the person (a desk or a chair hiding the legs); the back wall 3.2-4.05 m
   from the camera and at least 0.4 m behind the person, mostly within the
   Xtion's 4.24 m range (the real ITOP frames' 95th depth percentile is 4.1 m).
 * **Panoptic-like dome** (the CMU Panoptic Studio: a geodesic dome of 5.49 m
@@ -27,7 +27,7 @@ Ranges (metres, degrees) and where they come from:
   the dome; in half of the frames a few props (chairs, tables, boxes) that the
   Panoptic sequences bring in.
 * **Reflectance** (near-infrared albedo, for the time-of-flight dropouts and the
-  structured-light pattern's contrast): painted walls 0.5-0.85, floors
+  structured-light pattern's contrast): painted walls and the dome's panels 0.5-0.85, floors
   0.2-0.6, wood 0.2-0.6, fabric 0.1-0.5, black monitors and metal 0.03-0.12.
 
 Frames: the room frame of :mod:`rposelib.synth.scene` (``X`` right, ``Y`` up,
@@ -260,7 +260,8 @@ def _aim_tilt(h: float, dist: float, aim: float, rng: np.random.Generator) -> fl
 def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     u = rng.uniform
     cropped = rng.random() < preset.crop_feet
-    removed = rng.random() < preset.background_removed
+    device = _device(preset, rng)
+    removed = rng.random() < dict(preset.background_removed).get(device, 0.0)
     if cropped:
         # the image's bottom edge meets the person 0.15-0.5 m above the floor:
         # the feet or the shins leave the image
@@ -277,7 +278,7 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     x = u(-0.3, 0.3) * dist / 3.0
     # the back wall: real ITOP rooms end within the Xtion's 4.24 m range (their
     # 95th depth percentile is about 4.1 m), at least 0.4 m behind the person
-    back = max(dist + u(0.4, 1.0), u(3.3, 4.3))
+    back = max(dist + u(0.4, 0.8), u(3.2, 4.05))
     left, right = -u(1.5, 3.5), u(1.5, 3.5)
     ceiling = u(2.5, 3.2)
     planes = [
@@ -345,7 +346,7 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
         tilt_deg=tilt,
         background_removed=removed,
         framing="cropped" if cropped else "full",
-        device=_device(preset, rng),
+        device=device,
     )
 
 
@@ -366,13 +367,15 @@ def _device(preset: ScenePreset, rng: np.random.Generator) -> str:
 
 def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
     u = rng.uniform
+    device = _device(preset, rng)
+    removed = rng.random() < dict(preset.background_removed).get(device, 0.0)
     radius = u(2.7, 3.0)
     centre_h = u(0.8, 1.2)
     h = u(1.3, 2.3)
     horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - u(0.15, 0.35)
-    # aimed at 1.3 m above the dome centre's floor (the Kinects of the Panoptic Studio look
+    # aimed at 1.5 m above the dome centre's floor (the Kinects of the Panoptic Studio look
     # across the dome: about a third of their pixels lie beyond 4.5 m)
-    tilt = float(np.rad2deg(np.arctan2(h - 1.3, horiz)) + u(-3.0, 3.0))
+    tilt = float(np.rad2deg(np.arctan2(h - 1.5, horiz)) + u(-3.0, 3.0))
     R, C = camera_pose(h, tilt)
     centre = np.array([0.0, centre_h, -horiz])
     planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]
@@ -429,7 +432,7 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
         planes=np.asarray(planes),
         plane_reflectance=np.asarray([u(0.2, 0.5)]),
         spheres=np.asarray(spheres),
-        sphere_reflectance=np.asarray([u(0.3, 0.7)]),
+        sphere_reflectance=np.asarray([u(0.5, 0.85)]),  # the dome's light panels
         boxes=boxes,
         box_centre=bcentre,
         box_yaw=yaw_b,
@@ -440,9 +443,9 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
         actions=actions,
         identities=rng.integers(0, preset.identity_pool, size=n),
         tilt_deg=tilt,
-        background_removed=rng.random() < preset.background_removed,
+        background_removed=removed,
         framing="full",
-        device=_device(preset, rng),
+        device=device,
     )
 
 

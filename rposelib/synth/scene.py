@@ -52,7 +52,10 @@ class ScenePreset:
         setting: ``"itop"`` or ``"panoptic"``: the camera and dataset the preset imitates.
         devices: world 2, ``(device name, weight)`` pairs drawn per frame.
         joints: world 2, the joint definition of the labels (``"itop"``, ``"panoptic"``).
-        background_removed: world 2, share of frames where only people keep readings.
+        background_removed: world 2, ``(device, share)`` pairs: the share of
+            that device's frames where only people keep readings (UTD-MHAD's
+            Kinect v1 recordings come with the background removed, ITOP's
+            Xtion ones with it).
         crop_feet: world 2, share of frames framed so that the feet or shins
             leave the image at the bottom.
         identity_pool: world 2, number of distinct body identities per seed.
@@ -68,7 +71,7 @@ class ScenePreset:
     setting: str = ""
     devices: tuple[tuple[str, float], ...] = ()
     joints: str = "itop"
-    background_removed: float = 0.0
+    background_removed: tuple[tuple[str, float], ...] = ()
     crop_feet: float = 0.0
     identity_pool: int = 0
 
@@ -120,7 +123,7 @@ PRESETS: dict[str, ScenePreset] = {
         setting="itop",
         devices=(("xtion", 0.75), ("kinect_v1", 0.25)),
         joints="itop",
-        background_removed=0.2,
+        background_removed=(("xtion", 0.05), ("kinect_v1", 0.8)),
         crop_feet=0.3,
         identity_pool=256,
     ),
@@ -135,7 +138,7 @@ PRESETS: dict[str, ScenePreset] = {
         setting="panoptic",
         devices=(("kinect_v2", 1.0),),
         joints="panoptic",
-        background_removed=0.0,
+        background_removed=(("kinect_v2", 0.0),),
         crop_feet=0.0,
         identity_pool=256,
     ),
