@@ -212,3 +212,49 @@ def test_panoptic_v2_labels_follow_panoptic() -> None:
     for p in f.people:
         j = p.joints3d
         np.testing.assert_allclose(j[sk.TORSO], (j[sk.L_HIP] + j[sk.R_HIP]) / 2, atol=1e-5)
+
+
+def test_rpose_generate_writes_realistic_frames(tmp_path) -> None:
+    from rposelib.cli import main
+    from rposelib.datasets.shards import load_frames
+
+    out = tmp_path / "v2"
+    main(["generate", "--preset", "panoptic_v2", "--frames", "2", "--seed", "6", "--out", str(out)])
+    back = load_frames(out)
+    assert len(back) == 2
+    for i, f in enumerate(back):
+        ref = make_frame("panoptic_v2", 6, i)
+        np.testing.assert_array_equal(f.depth, ref.depth)
+        np.testing.assert_array_equal(f.joints3d(), ref.joints3d())
+        assert f.meta["device"] == "kinect_v2" and f.meta["outfit"] == ref.meta["outfit"]
+
+
+def test_box_meshes_cast_like_the_analytic_boxes() -> None:
+    from rposelib.synth.render import box_meshes, render_people
+
+    R, C = camera_pose(1.3, 8.0)
+    rng = np.random.default_rng(3)
+    boxes, centres, yaws = [], [], []
+    for kind in ("table", "chair", "shelf"):
+        parts, _, _ = furniture_boxes(kind, rng)
+        c = np.array([rng.uniform(-1, 1), 0.0, -rng.uniform(2.0, 3.5)])
+        y = rng.uniform(-90, 90)
+        for lo, hi in parts:
+            boxes.append([lo, hi])
+            centres.append(c)
+            yaws.append(y)
+    boxes, centres, yaws = np.array(boxes), np.array(centres), np.array(yaws)
+    refl = np.linspace(0.1, 0.9, len(boxes))
+    none = (np.zeros((0, 4)), np.zeros(0), np.zeros((0, 4)), np.zeros(0))
+    ana, ana_r = render_surroundings(ITOP_XTION, *none, boxes, centres, yaws, refl, R, C)
+    solids = box_meshes(boxes, centres, yaws, refl, R, C)
+    emb, owner, emb_r = render_people(ITOP_XTION, [], solids)
+    hit = np.isfinite(ana)
+    assert hit.mean() > 0.05
+    agree = np.isfinite(emb) == hit
+    assert agree.mean() > 0.995  # edge pixels may differ by the ray-triangle rounding
+    both = hit & np.isfinite(emb)
+    assert np.median(np.abs(emb[both] - ana[both])) < 1e-4
+    # touching parts (a shelf's boards and sides) tie; either albedo is right there
+    assert np.mean(np.abs(emb_r[both] - ana_r[both]) < 1e-6) > 0.95
+    assert np.all(owner == -1)

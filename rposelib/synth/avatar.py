@@ -184,7 +184,7 @@ NUM_BONES = len(BONES)
 #: Grid step of the implicit surface sampling, metres.
 GRID_STEP = 0.018
 #: Triangles of the decimated mesh.
-TARGET_TRIANGLES = 5000
+TARGET_TRIANGLES = 3000  # a person spans at most ~250 px; more triangles only cost BVH builds
 #: Shoulder abduction of the rest pose, degrees (A-pose).
 REST_ARM_ABDUCTION = 35.0
 #: Hip abduction of the rest pose, degrees (a small gap between the thighs).

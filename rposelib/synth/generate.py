@@ -48,6 +48,7 @@ from rposelib.synth.devices import get_device
 from rposelib.synth.labels import JointDefinition, get_joint_definition
 from rposelib.synth.poses import _rot, forward_kinematics, sample_pose_params
 from rposelib.synth.render import (
+    box_meshes,
     render_background,
     render_meshes,
     render_people,
@@ -316,22 +317,30 @@ def _make_realistic(
         yaws = np.concatenate([yaws, [y for _, y, _ in seats]])
         refl = np.concatenate([refl, rng.uniform(0.1, 0.5, size=len(seats))])
     clock("scene+pose+mesh")
+    # planes and spheres analytically; furniture and people in one Embree scene
+    empty = np.zeros((0, 2, 3))
     bg, bg_refl = render_surroundings(
         cam,
         room.planes,
         room.plane_reflectance,
         room.spheres,
         room.sphere_reflectance,
-        boxes,
-        centres,
-        yaws,
-        refl,
+        empty,
+        empty[:, 0],
+        empty[:, 0, 0],
+        empty[:, 0, 0],
         room.rotation,
         room.cam_pos,
     )
+    solids = box_meshes(boxes, centres, yaws, refl, room.rotation, room.cam_pos)
     clock("background")
-    pd, po, pr = render_people(cam, meshes)
+    pd, po, pr = render_people(cam, meshes, solids)
     clock("raycast people")
+    # a solid nearer than the room's planes is part of the background
+    solid = (po < 0) & (pd < bg)
+    bg = np.where(solid, pd, bg)
+    bg_refl = np.where(solid, pr, bg_refl)
+    pd = np.where(po >= 0, pd, np.float32(np.inf)).astype(np.float32)
     clean, instance = render_scene(cam, bg, pd, po)
     reflectance = np.where(instance > 0, pr, bg_refl).astype(np.float32)
     uv, _ = cam.project(joints_cam)
@@ -369,7 +378,7 @@ def _make_realistic(
         "stature_m": [round(float(i.shape.stature[0]), 4) for i in ids],
         "build": [round(float(i.shape.build[0]), 4) for i in ids],
         "identity": [int(k) for k in room.identities],
-        "outfit": [dataclasses.asdict(i.outfit) for i in ids],
+        "outfit": [{**dataclasses.asdict(i.outfit), "items": list(i.outfit.items)} for i in ids],
         "camera_height_m": round(float(room.cam_pos[1]), 4),
         "camera_tilt_deg": round(float(room.tilt_deg), 3),
         "device": room.device,

@@ -25,6 +25,7 @@ from rposelib.camera import Camera
 
 __all__ = [
     "camera_rays",
+    "box_meshes",
     "render_background",
     "render_meshes",
     "render_people",
@@ -334,33 +335,98 @@ def _box_window_points(camera: Camera, corners: np.ndarray, R, C):
     return _window(camera, uv)
 
 
+#: The 12 triangles of a box whose 8 corners are ordered x-major (x, then y, then z).
+_BOX_TRIANGLES = np.array(
+    [
+        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5],  # x low, x high
+        [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6],  # y low, y high
+        [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],  # z low, z high
+    ],
+    dtype=np.int64,
+)  # fmt: skip
+
+
+def box_meshes(
+    boxes: np.ndarray,
+    box_centre: np.ndarray,
+    box_yaw: np.ndarray,
+    box_reflectance: np.ndarray,
+    rotation: np.ndarray,
+    cam_pos: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangle meshes of oriented boxes in the camera frame (as in :func:`render_surroundings`).
+
+    Returns:
+        vertices: (8 B, 3) float32 metres, camera frame; triangles (12 B, 3) int64;
+        triangle reflectance (12 B,) float32.
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 3)
+    n = b.shape[0]
+    sel = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])  # (8, 3)
+    corners = np.stack([b[:, sel[:, k], k] for k in range(3)], axis=-1)  # (B, 8, 3)
+    yaw = np.deg2rad(np.asarray(box_yaw, dtype=np.float64))
+    c, s = np.cos(yaw), np.sin(yaw)
+    Ry = np.zeros((n, 3, 3))
+    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c, s, 1.0, -s, c
+    room = (
+        np.einsum("bij,bkj->bki", Ry, corners) + np.asarray(box_centre, dtype=np.float64)[:, None]
+    )
+    cam = (room - np.asarray(cam_pos, dtype=np.float64)) @ np.asarray(rotation, dtype=np.float64).T
+    tris = (_BOX_TRIANGLES[None] + 8 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    refl = np.repeat(np.asarray(box_reflectance, dtype=np.float32), 12)
+    return cam.reshape(-1, 3).astype(np.float32), tris, refl
+
+
 def render_people(
     camera: Camera,
     meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    solids: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cast the people's meshes of a realistic frame.
+    """Cast the people's meshes (and the furniture's) of a realistic frame, with Embree.
 
-    Only the pixels inside each person's projected bounding rectangle are cast.
+    Only the pixels inside the projected bounding rectangles of the people and
+    of the solids' boxes are cast.
 
     Args:
         camera: intrinsics.
         meshes: per person ``(vertices (V, 3) float32 camera frame, metres, z > 0,
             triangles (T, 3) int, triangle reflectance (T,) float32)``.
+        solids: optional surroundings in the same form (from :func:`box_meshes`),
+            hit with owner -1.
 
     Returns:
         depth: (H, W) float32 ``z`` of the nearest hit, ``inf`` where none.
-        owner: (H, W) int16 person index of the hit, -1 where none.
+        owner: (H, W) int16 person index of the hit, -1 where none or a solid.
         reflectance: (H, W) float32 albedo of the triangle hit, 0 where none.
     """
     H, W = camera.shape
     depth = np.full((H, W), np.inf, dtype=np.float32)
     owner = np.full((H, W), -1, dtype=np.int16)
     refl = np.zeros((H, W), dtype=np.float32)
-    if not meshes:
+    has_solids = solids is not None and len(solids[1]) > 0
+    if not meshes and not has_solids:
         return depth, owner, refl
     cover = np.zeros((H, W), dtype=bool)
     verts, tris, tri_owner, tri_refl = [], [], [], []
     offset = 0
+    if has_solids:
+        sv, st, sr = solids
+        for corners in np.asarray(sv, dtype=np.float64).reshape(-1, 8, 3):  # each box's window
+            if np.all(corners[:, 2] <= 0):
+                continue
+            if np.any(corners[:, 2] <= 0.05):
+                cover[:] = True
+                break
+            uv = corners[:, :2] / corners[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+            window = _window(camera, uv)
+            if window is not None:
+                v0, v1, u0, u1 = window
+                cover[v0:v1, u0:u1] = True
+        verts.append(np.asarray(sv, dtype=np.float32))
+        tris.append(np.asarray(st, dtype=np.int64))
+        tri_owner.append(np.full(len(st), -1, dtype=np.int16))
+        tri_refl.append(np.asarray(sr, dtype=np.float32))
+        offset = len(sv)
     for p, (v, t, r) in enumerate(meshes):
         v = np.asarray(v, dtype=np.float32)
         front = v[:, 2] > 1e-3
