@@ -373,9 +373,9 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
     centre_h = u(0.8, 1.2)
     h = u(1.3, 2.3)
     horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - u(0.15, 0.35)
-    # aimed at 1.5 m above the dome centre's floor (the Kinects of the Panoptic Studio look
+    # aimed at 1.3 m above the dome centre's floor (the Kinects of the Panoptic Studio look
     # across the dome: about a third of their pixels lie beyond 4.5 m)
-    tilt = float(np.rad2deg(np.arctan2(h - 1.5, horiz)) + u(-3.0, 3.0))
+    tilt = float(np.rad2deg(np.arctan2(h - 1.3, horiz)) + u(-3.0, 3.0))
     R, C = camera_pose(h, tilt)
     centre = np.array([0.0, centre_h, -horiz])
     planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]
