@@ -99,7 +99,7 @@ from skimage.measure import marching_cubes
 
 from rposelib import skeleton as sk
 from rposelib.errors import ShapeError, ValueRangeError
-from rposelib.synth.body import MEAN_STATURE, BodyShape, sample_bodies
+from rposelib.synth.body import MEAN_STATURE, BodyShape, _cross, sample_bodies
 from rposelib.synth.labels import get_joint_definition
 from rposelib.synth.poses import forward_kinematics
 
@@ -1106,18 +1106,6 @@ def stack_shapes(identities: Sequence[Identity]) -> BodyShape:
 
 
 # --------------------------------------------------------------------------- posing
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (numpy.cross is slow on small arrays)."""
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
 
 
 def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -242,16 +242,7 @@ def make_frame_and_render(
     clock("merge+visibility")
     depth = pre.sensor.apply(clean, rng, cam.fx)
     clock("sensor model")
-    people = [
-        Person(
-            joints3d=joints_cam[p].astype(np.float32),
-            joints2d=uv[p],
-            visible=vis[p],
-            mask=instance == p + 1,
-            person_id=p,
-        )
-        for p in range(spec.num_people)
-    ]
+    people = _people(joints_cam, uv, vis, instance)
     meta = {
         "source": "synth",
         "preset": preset,
@@ -356,16 +347,7 @@ def _make_realistic(
         keep |= grown & (rng.random(keep.shape, dtype=np.float32) < 0.5)
         depth = np.where(keep, depth, np.float32(0.0))
     clock("sensor model")
-    persons = [
-        Person(
-            joints3d=joints_cam[p].astype(np.float32),
-            joints2d=uv[p],
-            visible=vis[p],
-            mask=instance == p + 1,
-            person_id=p,
-        )
-        for p in range(n)
-    ]
+    persons = _people(joints_cam, uv, vis, instance)
     meta = {
         "source": "synth",
         "preset": pre.name,
@@ -398,6 +380,22 @@ def label_radii(radii: np.ndarray, jdef: JointDefinition) -> np.ndarray:
     if jdef.torso == "body_center":
         r[sk.TORSO] = max(r[sk.TORSO], r[sk.L_HIP], r[sk.R_HIP])
     return r
+
+
+def _people(
+    joints_cam: np.ndarray, uv: np.ndarray, vis: np.ndarray, instance: np.ndarray
+) -> list[Person]:
+    """One :class:`Person` per row of ``joints_cam`` (P, J, 3), its mask from ``instance``."""
+    return [
+        Person(
+            joints3d=joints_cam[p].astype(np.float32),
+            joints2d=uv[p],
+            visible=vis[p],
+            mask=instance == p + 1,
+            person_id=p,
+        )
+        for p in range(joints_cam.shape[0])
+    ]
 
 
 class _Clock:

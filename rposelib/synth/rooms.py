@@ -48,6 +48,7 @@ from rposelib.synth.scene import (
     _plane_to_camera,
     _sphere_to_camera,
     camera_pose,
+    dome_people,
 )
 
 __all__ = [
@@ -380,34 +381,8 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
     centre = np.array([0.0, centre_h, -horiz])
     planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]
     spheres = [_sphere_to_camera(centre, radius, R, C)]
-    n = int(rng.integers(preset.people[0], preset.people[1] + 1))
-    half_fov = np.arctan2(preset.camera.width / 2, preset.camera.fx) - np.deg2rad(7.0)
-    pos: list[np.ndarray] = []
-    tries = 0
-    while len(pos) < n and tries < 20000:
-        tries += 1
-        r = 1.7 * np.sqrt(rng.random())
-        a = u(0, 2 * np.pi)
-        p = centre + np.array([r * np.cos(a), -centre_h, r * np.sin(a)])
-        dist = np.hypot(p[0], p[2])
-        if not (preset.distance[0] <= dist <= preset.distance[1]):
-            continue
-        if abs(np.arctan2(p[0], -p[2])) > half_fov:
-            continue
-        if any(np.hypot(*(p - q)[[0, 2]]) < 0.65 for q in pos):
-            continue
-        pos.append(p)
-    positions = np.asarray(pos).reshape(-1, 3)
-    n = len(pos)
-    group = positions.mean(axis=0) if n else centre
-    yaw = np.empty(n)
-    for i in range(n):
-        if rng.random() < 0.6:
-            d = group - positions[i]
-            yaw[i] = np.rad2deg(np.arctan2(d[0], d[2])) + rng.normal(0, 25.0)
-        else:
-            yaw[i] = u(-180.0, 180.0)
-    yaw = (yaw + 180.0) % 360.0 - 180.0
+    positions, yaw = dome_people(preset, rng, centre, centre_h, min_gap=0.65)
+    n = len(positions)
     actions = _actions(rng, preset, n)
     pieces = _Pieces()
     taken = [(p, 0.45) for p in positions]

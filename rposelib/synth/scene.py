@@ -279,16 +279,29 @@ def _itop(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
     )
 
 
-def _panoptic(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
-    radius = rng.uniform(2.7, 3.0)
-    centre_h = rng.uniform(0.8, 1.2)  # height of the sphere centre above the floor
-    h = rng.uniform(1.3, 2.3)
-    horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - rng.uniform(0.15, 0.35)
-    tilt = np.rad2deg(np.arctan2(h - 1.0, horiz)) + rng.uniform(-3.0, 3.0)
-    R, C = camera_pose(h, tilt)
-    centre = np.array([0.0, centre_h, -horiz])
-    planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]
-    spheres = [_sphere_to_camera(centre, radius, R, C)]
+def dome_people(
+    preset: ScenePreset,
+    rng: np.random.Generator,
+    centre: np.ndarray,
+    centre_h: float,
+    min_gap: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the people of a Panoptic-like dome frame stand and which way they face.
+
+    Draws the number of people, then floor points within 1.7 m of the dome's
+    centre, inside the preset's distance range and the camera's horizontal view,
+    at least ``min_gap`` metres apart; 60% of the people face the group (as in
+    the haggling sequences), the others any way.
+
+    Args:
+        preset: the preset (people, distance, camera).
+        rng: the random generator.
+        centre: (3,) the dome sphere's centre, room frame; centre_h its height.
+        min_gap: least distance between two people, metres.
+
+    Returns:
+        positions (P, 3) room-frame floor points and yaw_deg (P,) in [-180, 180).
+    """
     n = int(rng.integers(preset.people[0], preset.people[1] + 1))
     half_fov = np.arctan2(preset.camera.width / 2, preset.camera.fx) - np.deg2rad(7.0)
     pos: list[np.ndarray] = []
@@ -303,7 +316,7 @@ def _panoptic(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
             continue
         if abs(np.arctan2(p[0], -p[2])) > half_fov:
             continue
-        if any(np.hypot(*(p - q)[[0, 2]]) < 0.6 for q in pos):
+        if any(np.hypot(*(p - q)[[0, 2]]) < min_gap for q in pos):
             continue
         pos.append(p)
     positions = np.asarray(pos).reshape(-1, 3)
@@ -316,7 +329,21 @@ def _panoptic(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
             yaw[i] = np.rad2deg(np.arctan2(d[0], d[2])) + rng.normal(0, 25.0)
         else:
             yaw[i] = rng.uniform(-180.0, 180.0)
-    yaw = (yaw + 180.0) % 360.0 - 180.0
+    return positions, (yaw + 180.0) % 360.0 - 180.0
+
+
+def _panoptic(preset: ScenePreset, rng: np.random.Generator) -> SceneSpec:
+    radius = rng.uniform(2.7, 3.0)
+    centre_h = rng.uniform(0.8, 1.2)  # height of the sphere centre above the floor
+    h = rng.uniform(1.3, 2.3)
+    horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - rng.uniform(0.15, 0.35)
+    tilt = np.rad2deg(np.arctan2(h - 1.0, horiz)) + rng.uniform(-3.0, 3.0)
+    R, C = camera_pose(h, tilt)
+    centre = np.array([0.0, centre_h, -horiz])
+    planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]
+    spheres = [_sphere_to_camera(centre, radius, R, C)]
+    positions, yaw = dome_people(preset, rng, centre, centre_h, min_gap=0.6)
+    n = len(positions)
     bodies = sample_bodies(rng, n)
     return SceneSpec(
         preset=preset,
