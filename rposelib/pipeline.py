@@ -4,7 +4,7 @@ Stages, each timed (:attr:`Pipeline.last_timings`, seconds)::
 
     "cnn"        the 2D pose CNN on the (resized) depth frames      (batched)
     "grouping"   PAF grouping into people, keypoints2d (P, J, 3)    (per frame)
-    "lifting"    lifting, acceptance rule, missed-joint recovery    (one call for all frames)
+    "lifting"    lifting, acceptance rule, person score, missed-joint recovery (all frames at once)
     "regressor"  the residual (or coordinate) regressor             (one batch for all people)
 
 Variants (``variant=``): ``"rpose"``, ``"rpose_conf"`` (R-Pose*),
@@ -21,10 +21,11 @@ is ever NaN.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,8 @@ from rposelib.metrics import PartTable, frame_errors
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.grouping import group
 from rposelib.pose3d.lifting import LiftOptions
-from rposelib.pose3d.people import lift_people
+from rposelib.pose3d.people import LiftedPeople, lift_people
+from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import load_regressor
 from rposelib.skeleton import NUM_JOINTS
@@ -52,7 +54,34 @@ __all__ = [
     "FrameResult",
     "Pipeline",
     "default_paths",
+    "DEFAULT_PERSON_SCORE",
+    "file_sha256",
 ]
+
+#: The shipped person score (:mod:`rposelib.pose3d.person_score`), fitted for one detector.
+DEFAULT_PERSON_SCORE = DATA_DIR / "prior" / "person_score.json"
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _keep_people(lp: LiftedPeople, keep: np.ndarray) -> LiftedPeople:
+    """The accepted people of ``lp`` where ``keep`` (K,) is True (reasons kept for all)."""
+    fi = lp.frame_index
+    return replace(
+        lp,
+        points=lp.points[keep],
+        indices=lp.indices[keep],
+        detected=lp.detected[keep],
+        depth_recovered=lp.depth_recovered[keep],
+        depth_failed=lp.depth_failed[keep],
+        recovered=lp.recovered[keep],
+        confidence=lp.confidence[keep],
+        frame_index=None if fi is None else fi[keep],
+    )
+
 
 #: Everything :class:`Pipeline` can run; ``"lifted"`` skips the regressor.
 PIPELINE_VARIANTS = ("rpose", "rpose_conf", "rpose_noprior", "creg", "lifted")
@@ -146,6 +175,10 @@ class Pipeline:
             recorded dict); None = ``LiftOptions()``, the library's default, as
             everywhere. Lift the way the regressor's training pairs were lifted:
             :meth:`from_pretrained` reads that from the regressor checkpoint.
+        person_score: a :class:`rposelib.pose3d.person_score.PersonScore`; people the
+            acceptance rule keeps but who score below its threshold are rejected
+            (furniture, floor and wall patches), with their score as the reason.
+            None = the paper's acceptance rule alone.
     """
 
     def __init__(
@@ -155,7 +188,12 @@ class Pipeline:
         regressor=None,
         variant: str = "rpose",
         lift_options: LiftOptions | dict | None = None,
+        person_score: PersonScore | None = None,
     ) -> None:
+        if person_score is not None and not isinstance(person_score, PersonScore):
+            raise ConfigError(
+                f"person_score must be a PersonScore or None, got {type(person_score).__name__}"
+            )
         if variant not in PIPELINE_VARIANTS:
             raise ConfigError(f"unknown variant {variant!r}; expected one of {PIPELINE_VARIANTS}")
         if variant == "lifted":
@@ -174,6 +212,7 @@ class Pipeline:
         self.regressor = regressor.eval() if regressor is not None else None
         self.variant = variant
         self.lift_options = LiftOptions.coerce(lift_options)
+        self.person_score = person_score
         self.last_timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
 
     @classmethod
@@ -187,6 +226,7 @@ class Pipeline:
         regressor: str | os.PathLike | None = None,
         device: str = "cpu",
         lift_options: LiftOptions | dict | None = None,
+        person_score: str | os.PathLike | PersonScore | None = "auto",
     ) -> Pipeline:
         """Build a pipeline from checkpoint files (default: the ones shipped in ``data/``).
 
@@ -199,9 +239,25 @@ class Pipeline:
                 training pairs were lifted with (``trained_on["lift_options"]`` of its
                 checkpoint, see :meth:`LiftOptions.from_record`), and for ``"lifted"``
                 ``LiftOptions()``.
+            person_score: ``"auto"`` = the shipped :data:`DEFAULT_PERSON_SCORE` when
+                it was fitted for this detector file (its ``provenance["detector_sha256"]``
+                equals the file's sha256; a score fitted for another detector's scores
+                would reject the wrong people), else none; a path or a
+                :class:`PersonScore` = that score; None = the acceptance rule alone.
         """
         paths = default_paths(setting, variant)
-        det = Detector.from_checkpoint(detector or paths["detector"], device=device)
+        det_path = Path(detector or paths["detector"])
+        det = Detector.from_checkpoint(det_path, device=device)
+        if isinstance(person_score, str) and person_score == "auto":
+            score = None
+            if DEFAULT_PERSON_SCORE.is_file():
+                cand = PersonScore.load(DEFAULT_PERSON_SCORE)
+                if cand.provenance.get("detector_sha256") == file_sha256(det_path):
+                    score = cand
+        elif person_score is None or isinstance(person_score, PersonScore):
+            score = person_score
+        else:
+            score = PersonScore.load(person_score)
         pri = LimbPrior.load(prior or paths["prior"]) if variant != "rpose_noprior" else None
         reg = None
         opts = LiftOptions()
@@ -212,7 +268,22 @@ class Pipeline:
             opts = LiftOptions.from_record((ck.get("trained_on") or {}).get("lift_options"))
         if lift_options is not None:
             opts = LiftOptions.coerce(lift_options)
-        return cls(det, pri, reg, variant, lift_options=opts)
+        return cls(det, pri, reg, variant, lift_options=opts, person_score=score)
+
+    def _score_people(self, lp: LiftedPeople, keypoints: np.ndarray) -> LiftedPeople:
+        """Drop the accepted people whose person score is below its threshold."""
+        ps = self.person_score
+        assert ps is not None
+        feats = ps.features(lp.points, ~lp.recovered, keypoints[lp.indices, :, 2])
+        keep, score = ps.accept(feats)
+        if keep.all():
+            return lp
+        for row, value in zip(lp.indices[~keep], score[~keep], strict=True):
+            lp.reasons[int(row)] = (
+                f"person score {value:.3f} < {ps.threshold:.3f} (limb lengths, landmarks "
+                "and 2D scores unlike a person's)"
+            )
+        return _keep_people(lp, keep)
 
     # -- running -----------------------------------------------------------------------
     def _check(self, depth: np.ndarray | Sequence[np.ndarray], camera: Camera) -> np.ndarray:
@@ -307,6 +378,8 @@ class Pipeline:
             frame_index=frame_index,
             **self.lift_options.as_kwargs(),
         )
+        if self.person_score is not None and lp.num_people:
+            lp = self._score_people(lp, keypoints)
         t1 = time.perf_counter()
         timings["lifting"] = t1 - t0
 

@@ -4,25 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support.real import write_utd_npz
 
 from rposelib.benchmarks import BENCHMARKS, real2d
 from rposelib.errors import DataFormatError
 from rposelib.synth import generate
 
 
-def _write_utd_npz(folder, frames) -> None:
-    """A file in the layout of ../shared/real/utd_mhad_s1-4.npz (see its README)."""
-    np.savez(
-        folder / "utd_mhad_s1-4.npz",
-        depth_mm=np.stack([np.rint(f.depth * 1000).astype(np.uint16) for f in frames]),
-        joints3d=np.stack([f.people[0].joints3d for f in frames]).astype(np.float32),
-        frame=np.array([f"a1_s{3 + i % 2}_t1:{i + 1}" for i in range(len(frames))]),
-    )
-
-
 def test_real2d_scores_the_utd_subjects_it_finds(tmp_path) -> None:
     frames = generate("itop", 4, seed=31)
-    _write_utd_npz(tmp_path, frames)
+    write_utd_npz(tmp_path, frames)
     got = real2d.utd_test_frames(tmp_path, stride=1)
     assert len(got) == 4
     np.testing.assert_allclose(got[0].people[0].joints2d, frames[0].people[0].joints2d, atol=0.01)

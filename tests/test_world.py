@@ -258,3 +258,36 @@ def test_box_meshes_cast_like_the_analytic_boxes() -> None:
     # touching parts (a shelf's boards and sides) tie; either albedo is right there
     assert np.mean(np.abs(emb_r[both] - ana_r[both]) < 1e-6) > 0.95
     assert np.all(owner == -1)
+
+
+def test_a_realistic_preset_takes_another_joint_definition() -> None:
+    from rposelib.synth import get_preset
+
+    pre = get_preset("panoptic_v2@itop")
+    assert pre.joints == "itop" and pre.setting == "panoptic" and pre.name == "panoptic_v2@itop"
+    assert get_preset("panoptic_v2").joints == "panoptic"
+    with pytest.raises(ConfigError, match="world 1"):
+        get_preset("itop@panoptic")
+    with pytest.raises(ConfigError, match="unknown joint definition 'coco'"):
+        get_preset("itop_v2@coco")
+    with pytest.raises(ConfigError, match="NAME@JOINTS"):
+        get_preset("nope")
+
+
+def test_realistic_pair_streams_are_one_seed_cut_in_chunks() -> None:
+    from rposelib.experiments.synthetic import synth_chunks
+
+    chunks = list(synth_chunks("itop_v2", 3, seed=8, chunk=2))
+    assert [len(c) for c in chunks] == [2, 1]
+    whole = generate("itop_v2", 3, seed=8)
+    for a, b in zip([f for c in chunks for f in c], whole, strict=True):
+        np.testing.assert_array_equal(a.depth, b.depth)
+
+
+def test_the_pair_cache_key_covers_the_generator_and_the_lifting() -> None:
+    from rposelib.pose3d import pairs
+
+    names = {p.relative_to(p.parents[1]).as_posix() for p in pairs.fingerprint_files()}
+    needed = {"synth/generate.py", "synth/avatar.py", "pose3d/lifting.py", "pose3d/people.py"}
+    assert needed <= names
+    assert all(p.is_file() for p in pairs.fingerprint_files())

@@ -19,6 +19,7 @@ from rposelib.config import BUILD_DIR
 from rposelib.experiments.regressors import DEFAULT_OUT, train_synthetic_regressors
 from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.regressor import VARIANTS
+from rposelib.synth.scene import PRESETS
 
 __all__ = ["register", "add_data_arguments", "max_gap_arg"]
 
@@ -50,7 +51,12 @@ def add_data_arguments(p: argparse.ArgumentParser) -> None:
         "if data/pose2d/mpm*.pt exists)",
     )
     p.add_argument("--detector", default=None, help="2D detector checkpoint")
-    p.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
+    p.add_argument(
+        "--preset",
+        default="itop",
+        choices=sorted(PRESETS),
+        help="synthetic preset of the frames (itop_v2 / panoptic_v2: the realistic world)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of data and training")
     p.add_argument("--cache", default=str(BUILD_DIR / "pairs"), help="pair cache folder")
 

@@ -103,10 +103,19 @@ def fit_synthetic(preset: str, n_frames: int, seed: int, *, mirror: bool = True)
 def synth_chunks(preset: str, n_frames: int, seed: int, chunk: int = 250) -> Iterator[list[Frame]]:
     """The synthetic frames of a pair stream, chunk by chunk.
 
-    Chunk ``k`` is ``rposelib.synth.generate(preset, n, seed + 7919 * k)`` with ``n`` up to
-    ``chunk``; :func:`synth_lifted_sets` and the benchmarks read the same streams.
+    First world: chunk ``k`` is ``rposelib.synth.generate(preset, n, seed + 7919 * k)`` with
+    ``n`` up to ``chunk``. Realistic world (``itop_v2``, ``panoptic_v2``, ...): chunk ``k`` is
+    frames ``k * chunk ...`` of the one stream ``(preset, seed)``, because its bodies come from
+    an identity pool per seed (:func:`rposelib.synth.avatar.identity`): one seed per split
+    meshes its 256 bodies once, where a seed per chunk would mesh about 160 new ones for
+    every 250 frames (half a second each). :func:`synth_lifted_sets` and the benchmarks read
+    the same streams.
     """
 
+    if synth.get_preset(preset).world == 2:
+        for start in range(0, n_frames, chunk):
+            yield list(synth.iter_frames(preset, min(chunk, n_frames - start), seed, start))
+        return
     for k in range((n_frames + chunk - 1) // chunk):
         yield synth.generate(preset, min(chunk, n_frames - k * chunk), seed + 7919 * k)
 

@@ -21,6 +21,7 @@ from rposelib.metrics.pose3d import (
     frame_errors,
     joint_errors,
     match_people,
+    offset_free_errors,
     part_means,
     tables_to_markdown,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "evaluate_frames",
     "evaluate_poses",
     "frame_errors",
+    "offset_free_errors",
     "joint_errors",
     "match_people",
     "part_means",

@@ -27,6 +27,7 @@ from rposelib.skeleton import BODY_PART_NAMES, BODY_PARTS, JOINT_NAMES, NUM_JOIN
 
 __all__ = [
     "joint_errors",
+    "offset_free_errors",
     "PartTable",
     "evaluate_poses",
     "Matching",
@@ -66,6 +67,37 @@ def joint_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(g)):
         raise ValueRangeError("gt contains NaN or inf; mark unlabelled joints with valid=False")
     return np.linalg.norm(p - g, axis=-1)
+
+
+def offset_free_errors(
+    pred: np.ndarray, gt: np.ndarray, valid: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint errors after removing each joint's mean offset from the predictions.
+
+    When the labels' joint definitions differ from the model's (a tracker's hip
+    or ankle is not where ITOP's annotators put it), part of every joint's error
+    is a constant offset. Scoring ``pred - mean(pred - gt)`` shows what is left:
+    how well the model follows the person. The offset is fitted on the same
+    poses it is removed from, so report it beside the raw error, never instead.
+
+    Args:
+        pred: (N, J, 3) metres; NaN rows or joints are missing predictions.
+        gt: (N, J, 3) metres.
+        valid: (N, J) bool, ground-truth joints to use (default all).
+
+    Returns:
+        errors: (N, J) float64 metres (NaN where ``pred`` is missing).
+        offsets: (J, 3) float64 metres, the mean of ``pred - gt`` per joint over the
+            valid joints with a prediction (0 for a joint with none).
+    """
+    p, g = _poses(pred, "pred"), _poses(gt, "gt")
+    if p.shape != g.shape:
+        raise ShapeError(f"pred has shape {p.shape} but gt has {g.shape}; expected equal shapes")
+    m = _mask(valid, len(g), "valid") & np.all(np.isfinite(p), axis=-1)
+    d = np.where(m[..., None], p - g, 0.0)
+    counts = m.sum(axis=0)
+    offsets = d.sum(axis=0) / np.maximum(counts, 1)[:, None]
+    return joint_errors(p - offsets[None], g), offsets
 
 
 @dataclass

@@ -219,6 +219,50 @@ class Detector:
             for h, p in zip(heat, pafs, strict=True)
         ]
 
+    def joint_confidences(
+        self, depth: np.ndarray, joints2d: Sequence[np.ndarray], radius: int = 1
+    ) -> list[np.ndarray]:
+        """The confidence map's peak at known joints: how sure the CNN is where people are.
+
+        For each frame and each person, the maximum of joint ``j``'s final-stage
+        confidence map over the grid cells within ``radius`` of the joint's cell
+        (pixel ``(u, v)`` maps to cell ``(u, v) * input_scale / stride``).
+
+        Args:
+            depth: (B, H, W) float32 metres (or one (H, W) frame).
+            joints2d: per frame, the people's (P, J, 2+) pixel positions (u, v
+                first); non-finite positions give nan.
+            radius: half-size of the window, grid cells.
+
+        Returns:
+            B arrays (P, J) float32 in [0, 1], nan where the joint is unknown or
+            outside the image.
+        """
+        depth, _ = self._as_batch(depth)
+        if len(joints2d) != len(depth):
+            raise ShapeError(f"{len(joints2d)} joint sets for {len(depth)} depth frames")
+        heat, _ = self.predict_maps(depth)
+        out = []
+        for hm, people in zip(heat, joints2d, strict=True):
+            people = np.asarray(people, dtype=np.float64).reshape(
+                -1, hm.shape[0] - 1, np.shape(people)[-1]
+            )
+            conf = np.full(people.shape[:2], np.nan, np.float32)
+            cells = np.rint(people[..., :2] * self.input_scale / self.stride)
+            for p, j in itertools.product(range(people.shape[0]), range(people.shape[1])):
+                cu, cv = cells[p, j]
+                if not (np.isfinite(cu) and np.isfinite(cv)):
+                    continue
+                cu, cv = int(cu), int(cv)
+                if not (0 <= cu < hm.shape[2] and 0 <= cv < hm.shape[1]):
+                    continue
+                win = hm[
+                    j, max(cv - radius, 0) : cv + radius + 1, max(cu - radius, 0) : cu + radius + 1
+                ]
+                conf[p, j] = float(win.max())
+            out.append(conf)
+        return out
+
     def detect_frames(self, frames: Sequence[Any]) -> list[np.ndarray]:
         """:meth:`__call__` over :class:`rposelib.frames.Frame` objects of any sizes."""
         out: list[np.ndarray] = []

@@ -76,6 +76,7 @@ __all__ = [
     "cached_lifted_set",
     "prior_fingerprint",
     "code_fingerprint",
+    "fingerprint_files",
     "fit_prior_from_frames",
     "PAIRS_VERSION",
     "make_source",
@@ -489,18 +490,29 @@ def prior_fingerprint(prior: Any) -> str:
     return h.hexdigest()[:16]
 
 
+def fingerprint_files() -> list[Path]:
+    """The library files a lifted set depends on: the generator, lifting, people, prior, pairs."""
+    pkg = Path(__file__).resolve().parent.parent  # rposelib/
+    names = (
+        "pose3d/lifting.py",
+        "pose3d/people.py",
+        "pose3d/prior.py",
+        "pose3d/pairs.py",
+        "frames.py",
+        "camera.py",
+        "skeleton.py",
+    )
+    return sorted((pkg / "synth").glob("*.py")) + [pkg / n for n in names]
+
+
 def code_fingerprint() -> str:
-    """Hash of the library code that makes a lifted set (synth, lifting, prior, pairs).
+    """Hash of the library code that makes a lifted set (:func:`fingerprint_files`).
 
     Part of every cache key, so a change to the generator or the lifting never serves
     stale pairs.
     """
-    root = Path(__file__).resolve().parent
-    files = sorted((root / "synth").glob("*.py")) + [
-        root / n for n in ("lifting.py", "prior.py", "pairs.py", "frames.py", "camera.py")
-    ]
     h = hashlib.sha256()
-    for f in files:
+    for f in fingerprint_files():
         if f.is_file():
             h.update(f.name.encode())
             h.update(f.read_bytes())

@@ -87,6 +87,8 @@ __all__ = [
     "load_reference_frames",
     "reference_dir",
     "SENSORS",
+    "with_zero_outline",
+    "without_zero_outline",
 ]
 
 #: Per-person statistics (averaged over the people of a frame).
@@ -836,4 +838,77 @@ def load_reference_frames(
         except Exception as exc:  # any other reader failure still names the file
             why = f"cannot be read as a reference frame ({type(exc).__name__}: {exc})"
             raise _fail(p, why) from exc
+    return out
+
+
+def _people_union(masks: np.ndarray | list[np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
+    union = np.zeros(shape, bool)
+    for m in masks:
+        m = np.asarray(m, dtype=bool)
+        if m.shape != shape:
+            raise ShapeError(f"person mask has {describe_array(m)}, expected the depth's {shape}")
+        union |= m
+    return union
+
+
+def with_zero_outline(
+    depth: np.ndarray, masks: np.ndarray | list[np.ndarray], width: int = 1
+) -> np.ndarray:
+    """The depth with a ``width``-px zero outline just outside the people's silhouettes.
+
+    The artefact of the first synthetic world's sensor model (every silhouette ringed
+    by zeros) that no real sensor makes: a model that keys on it changes its
+    confidences when it is added (issue 16's outline test).
+
+    Args:
+        depth: (H, W) float32 metres, 0 = no reading.
+        masks: the people's (H, W) bool masks (a list or a (P, H, W) array).
+        width: outline width, pixels (8-connected dilation steps).
+
+    Returns:
+        (H, W) float32 copy; pixels within ``width`` px outside the union of the
+        masks set to 0, the people's own pixels untouched.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise ShapeError(f"depth has {describe_array(depth)}, expected (H, W) float32 metres")
+    union = _people_union(masks, depth.shape)
+    ring = ndimage.binary_dilation(union, np.ones((3, 3), bool), iterations=int(width)) & ~union
+    out = depth.copy()
+    out[ring] = 0.0
+    return out
+
+
+def without_zero_outline(
+    depth: np.ndarray, masks: np.ndarray | list[np.ndarray], width: int = 2, reach: int = 4
+) -> np.ndarray:
+    """The depth with the zeros just outside the people's silhouettes filled.
+
+    Each zero pixel within ``width`` px outside the people takes the depth of the
+    nearest valid background pixel (not a person's) within ``reach`` px; where
+    there is none (a background-removed frame) it stays 0. The inverse of
+    :func:`with_zero_outline` as far as the frame allows.
+
+    Args:
+        depth: (H, W) float32 metres, 0 = no reading.
+        masks: the people's (H, W) bool masks.
+        width: band width outside the silhouettes, pixels.
+        reach: how far to look for a background reading, pixels.
+
+    Returns:
+        (H, W) float32 copy.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise ShapeError(f"depth has {describe_array(depth)}, expected (H, W) float32 metres")
+    union = _people_union(masks, depth.shape)
+    band = ndimage.binary_dilation(union, np.ones((3, 3), bool), iterations=int(width)) & ~union
+    holes = band & ~(depth > 0)
+    background = (depth > 0) & ~union
+    out = depth.copy()
+    if not holes.any() or not background.any():
+        return out
+    dist, (iv, iu) = ndimage.distance_transform_edt(~background, return_indices=True)
+    fill = holes & (dist <= reach)
+    out[fill] = depth[iv[fill], iu[fill]]
     return out

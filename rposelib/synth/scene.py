@@ -18,13 +18,14 @@ camera at ``(0, h, 0)``. A person at yaw 0 faces the camera.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.errors import ConfigError
 from rposelib.synth.body import BodyShape, sample_bodies
+from rposelib.synth.labels import JOINT_DEFINITIONS
 from rposelib.synth.poses import ACTIONS
 from rposelib.synth.sensor import KINECT_V2, XTION, SensorModel
 
@@ -146,12 +147,34 @@ PRESETS: dict[str, ScenePreset] = {
 
 
 def get_preset(name: str) -> ScenePreset:
-    """The preset called ``name``; raises ConfigError for an unknown one."""
+    """The preset called ``name``; raises ConfigError for an unknown one.
+
+    ``"NAME@JOINTS"`` is the realistic-world preset ``NAME`` with its labels in
+    another joint definition of :data:`rposelib.synth.labels.JOINT_DEFINITIONS`,
+    e.g. ``"panoptic_v2@itop"``: Panoptic-like scenes labelled with ITOP's
+    anatomy, so that one 2D CNN learns one set of landmarks from both settings
+    (the 3D regressors of each setting then learn its own labels' definition).
+    """
+    if isinstance(name, str) and "@" in name:
+        base, _, joints = name.partition("@")
+        pre = get_preset(base)
+        if pre.world != 2:
+            raise ConfigError(
+                f"preset {name!r}: only realistic-world presets take @JOINTS; {base!r} is "
+                f"world {pre.world}, its labels are ITOP's"
+            )
+        if joints not in JOINT_DEFINITIONS:
+            raise ConfigError(
+                f"preset {name!r}: unknown joint definition {joints!r}; expected one of "
+                f"{sorted(JOINT_DEFINITIONS)}"
+            )
+        return replace(pre, name=name, joints=joints)
     try:
         return PRESETS[name]
     except (KeyError, TypeError):
         raise ConfigError(
-            f"unknown synthetic preset {name!r}; expected one of {sorted(PRESETS)}"
+            f"unknown synthetic preset {name!r}; expected one of {sorted(PRESETS)} "
+            "(or a realistic one as NAME@JOINTS, e.g. panoptic_v2@itop)"
         ) from None
 
 
