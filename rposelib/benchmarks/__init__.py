@@ -13,6 +13,7 @@ from __future__ import annotations
 from types import ModuleType
 
 from rposelib.benchmarks import (
+    finetune_real,
     grouping,
     lifting,
     lifting_guard,
@@ -29,6 +30,7 @@ from rposelib.errors import ConfigError
 
 #: Benchmark name -> module, in the order ``rpose bench`` runs them.
 BENCHMARKS: dict[str, ModuleType] = {
+    "finetune_real": finetune_real,
     "grouping": grouping,
     "lifting": lifting,
     "lifting_guard": lifting_guard,

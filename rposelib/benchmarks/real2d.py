@@ -32,9 +32,8 @@ import numpy as np
 
 from rposelib import skeleton as sk
 from rposelib.benchmarks.realism import KNOWN_PEOPLE, MIN_JOINTS
-from rposelib.camera import ITOP_XTION
-from rposelib.errors import DataFormatError
-from rposelib.frames import Frame, Person
+from rposelib.datasets.utd import load_mapped_npz
+from rposelib.frames import Frame
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.train import evaluate_detector
 from rposelib.synth import generate
@@ -62,21 +61,9 @@ def utd_test_frames(folder: Path, stride: int) -> list[Frame]:
     path = folder / "utd_mhad_s1-4.npz"
     if not path.is_file():
         return []
-    try:
-        z = np.load(path)
-        depth_mm, joints, ids = z["depth_mm"], z["joints3d"], z["frame"]
-    except (OSError, KeyError, ValueError) as exc:
-        raise DataFormatError(f"{path}: cannot read depth_mm / joints3d / frame ({exc})") from exc
-    subject = np.array([int(str(f).split("_")[1][1:]) for f in ids])
-    frames = []
-    for i in np.flatnonzero(np.isin(subject, UTD_TEST_SUBJECTS))[::stride]:
-        j3 = joints[i].astype(np.float32)
-        uv, _ = ITOP_XTION.project(j3)
-        person = Person(
-            joints3d=j3, joints2d=uv.astype(np.float32), visible=np.ones(sk.NUM_JOINTS, bool)
-        )
-        depth = depth_mm[i].astype(np.float32) / np.float32(1000.0)
-        frames.append(Frame(depth=depth, camera=ITOP_XTION, people=[person], meta={"id": ids[i]}))
+    frames = load_mapped_npz(path, subjects=UTD_TEST_SUBJECTS)[::stride]
+    for f in frames:  # the tracker labels every joint: score them all
+        f.people[0].visible = f.people[0].valid.copy()
     return frames
 
 

@@ -9,6 +9,13 @@ is the paper's plain lifting), caches the pairs in ``build/pairs/`` and trains t
 variants (compact CPU setting by default, ``--paper`` for the paper's).
 Checkpoints go to ``build/regressor/<setting>-<variant>.pt`` beside the fitted
 ``prior.npz``. The work is :func:`rposelib.experiments.regressors.train_synthetic_regressors`.
+
+Fine-tuning on real labelled frames of any reader (:func:`rposelib.experiments.regressors.
+finetune_regressors`): ``--init`` names the regressors to start from, ``--data`` the frames::
+
+    rpose train3d --init data/regressor --detector data/pose2d/mpm_synth.pt \
+        --data "../shared/real/utd_mhad_s1-4.npz#subjects=1,2&frames=300" \
+        --epochs 20 --out build/regressor/utd300
 """
 
 from __future__ import annotations
@@ -16,7 +23,12 @@ from __future__ import annotations
 import argparse
 
 from rposelib.config import BUILD_DIR
-from rposelib.experiments.regressors import DEFAULT_OUT, train_synthetic_regressors
+from rposelib.errors import ConfigError
+from rposelib.experiments.regressors import (
+    DEFAULT_OUT,
+    finetune_regressors,
+    train_synthetic_regressors,
+)
 from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.regressor import VARIANTS
 from rposelib.synth.scene import PRESETS
@@ -62,6 +74,29 @@ def add_data_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    if args.init:
+        finetune_regressors(
+            args.init,
+            args.data,
+            val=args.val,
+            variants=args.variant,
+            setting=args.setting,
+            detector=args.detector,
+            epochs=args.epochs or 20,
+            lr=args.lr or 2e-4,
+            lr_halve_every=args.lr_halve_every or 8,
+            batch_size=args.batch_size or 64,
+            mirror=True if args.mirror is None else args.mirror,
+            seed=args.seed,
+            out=args.out if args.out != str(DEFAULT_OUT) else DEFAULT_OUT / "finetuned",
+            threads=args.threads,
+            device=args.device,
+        )
+        return 0
+    if args.data or args.val:
+        raise ConfigError(
+            "rpose train3d: --data / --val name frames to fine-tune on; they need --init DIR"
+        )
     train_synthetic_regressors(
         args.variant,
         preset=args.preset,
@@ -147,6 +182,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=str(DEFAULT_OUT), help="checkpoint folder")
     p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
     p.add_argument("--smoke", action="store_true", help="tiny data and epochs")
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="DIR",
+        help="fine-tune the regressors of DIR (compact-<variant>.pt or <setting>_<variant>.pt) "
+        "on --data instead of training on synthetic pairs",
+    )
+    p.add_argument(
+        "--data",
+        nargs="*",
+        default=[],
+        help="with --init: frames to fine-tune on (shard folders, tiny sets, UTD-MHAD files, "
+        "mapped .npz; filters #subjects=1,2&frames=N)",
+    )
+    p.add_argument("--val", nargs="*", default=[], help="with --init: validation frames")
+    p.add_argument(
+        "--setting",
+        default="itop",
+        choices=("itop", "panoptic"),
+        help="with --init: prefix of shipped regressor files and fallback prior",
+    )
     p.add_argument("--device", default="cpu", help="torch device to train on (cpu, cuda, mps)")
     p.add_argument(
         "--threads",

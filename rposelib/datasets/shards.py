@@ -528,25 +528,84 @@ def load_tiny(name: str) -> list[Frame]:
     return load_frames(p)
 
 
+#: Filters a frame spec may end with, after ``#`` (see :func:`frames_from_spec`).
+SPEC_FILTERS = ("subjects", "frames")
+
+
+def _spec_filters(spec: str) -> tuple[str, dict[str, str]]:
+    base, sep, rest = str(spec).partition("#")
+    if not sep:
+        return base, {}
+    out: dict[str, str] = {}
+    for item in rest.split("&"):
+        key, eq, value = item.partition("=")
+        if not eq or key not in SPEC_FILTERS or not value:
+            raise ConfigError(
+                f"{spec!r}: bad filter {item!r}; expected #subjects=1,2 and/or #frames=N "
+                f"(joined with &), keys {list(SPEC_FILTERS)}"
+            )
+        out[key] = value
+    return base, out
+
+
+def _ints(spec: str, key: str, text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(f"{spec!r}: {key}= takes integers, got {text!r}") from None
+
+
 def frames_from_spec(spec: str | Path) -> list[Frame]:
-    """Frames of a shard folder, of an embedded tiny set named in :data:`TINY_DATASETS`, or
-    of a UTD-MHAD folder or ``aA_sS_tT_{depth,skeleton}.mat`` file (every frame, in memory:
-    ~0.3 MB each; use :class:`rposelib.datasets.utd.UTDDataset` to filter or stream).
+    """Frames of a shard folder, of an embedded tiny set named in :data:`TINY_DATASETS`, of
+    a UTD-MHAD folder or ``aA_sS_tT_{depth,skeleton}.mat`` file, or of a mapped UTD-MHAD
+    ``.npz`` (the layout of ``utd_mhad_s1-4.npz``, :func:`rposelib.datasets.utd.load_mapped_npz`);
+    every frame, in memory (~0.3 MB each; use :class:`rposelib.datasets.utd.UTDDataset` to
+    stream).
+
+    Filters after ``#``, joined with ``&``: ``subjects=1,2`` keeps those subjects
+    (UTD-MHAD sources only); ``frames=N`` keeps N frames spread evenly over the rest
+    (deterministic: indices ``round(linspace(0, n - 1, N))``), e.g.
+    ``../shared/real/utd_mhad_s1-4.npz#subjects=1,2&frames=300``.
 
     Raises:
-        ConfigError: ``spec`` is neither an existing folder nor a tiny set's name.
+        ConfigError: ``spec`` is neither an existing path nor a tiny set's name, or a
+            filter is malformed or does not apply.
     """
-    path = Path(spec)
+    text, filters = _spec_filters(str(spec))
+    path = Path(text)
+    subjects = _ints(str(spec), "subjects", filters["subjects"]) if "subjects" in filters else None
     if path.exists():
         # imported here: the UTD reader needs torch and scipy, which shards alone do not
-        from rposelib.datasets.utd import UTDDataset, is_utd_path
+        from rposelib.datasets.utd import UTDDataset, is_mapped_npz, is_utd_path, load_mapped_npz
 
-        if is_utd_path(path) and not (path.is_dir() and any(path.glob("*.npz"))):
-            ds = UTDDataset.from_file(path) if path.is_file() else UTDDataset.from_folder(path)
-            return list(ds)
-        return list(load_frames(path))
-    if str(spec) in TINY_DATASETS:
-        return list(load_tiny(str(spec)))
-    raise ConfigError(
-        f"{str(spec)!r}: no such shard folder, and not one of the tiny sets {list(TINY_DATASETS)}"
-    )
+        if is_mapped_npz(path):
+            frames = load_mapped_npz(path, subjects=subjects)
+            subjects = None
+        elif is_utd_path(path) and not (path.is_dir() and any(path.glob("*.npz"))):
+            if path.is_file():
+                ds = UTDDataset.from_file(path)
+            else:
+                ds = UTDDataset.from_folder(path, subjects=subjects)
+                subjects = None
+            frames = list(ds)
+            if subjects is not None:
+                frames = [f for f in frames if f.meta.get("subject") in set(subjects)]
+                subjects = None
+        else:
+            frames = list(load_frames(path))
+    elif text in TINY_DATASETS:
+        frames = list(load_tiny(text))
+    else:
+        raise ConfigError(
+            f"{text!r}: no such shard folder, and not one of the tiny sets {list(TINY_DATASETS)}"
+        )
+    if subjects is not None:
+        raise ConfigError(f"{spec!r}: subjects= applies to UTD-MHAD sources only")
+    if "frames" in filters:
+        counts = _ints(str(spec), "frames", filters["frames"])
+        n = counts[0] if len(counts) == 1 else 0
+        if not 1 <= n <= len(frames):
+            raise ConfigError(f"{spec!r}: frames={n}, but the source holds {len(frames)} frames")
+        idx = np.unique(np.rint(np.linspace(0, len(frames) - 1, n)).astype(np.int64))
+        frames = [frames[i] for i in idx]
+    return frames

@@ -74,6 +74,7 @@ import copy
 import logging
 import re
 import struct
+import zipfile
 import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -91,6 +92,9 @@ from rposelib.frames import Frame, Person
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
 
 __all__ = [
+    "MAPPED_NPZ_KEYS",
+    "load_mapped_npz",
+    "is_mapped_npz",
     "SDK_JOINT_NAMES",
     "ITOP_FROM_SDK",
     "SDK_TO_ITOP",
@@ -935,3 +939,105 @@ def _frame_id(key: tuple[int, int, int], k: int) -> str:
 
 def _fmt(v: set[int] | None) -> str:
     return "all" if v is None else str(sorted(v))
+
+
+#: Arrays of the mapped layout (``../shared/real/utd_mhad_s1-4.npz``, see its README).
+MAPPED_NPZ_KEYS = ("depth_mm", "joints3d", "frame")
+_ID = re.compile(r"^a(\d+)_s(\d+)_t(\d+):(\d+)$")
+
+
+def is_mapped_npz(path: str | Path) -> bool:
+    """True for an ``.npz`` file holding :data:`MAPPED_NPZ_KEYS` (read from its zip index)."""
+    path = Path(path)
+    if path.suffix != ".npz" or not path.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = {n.removesuffix(".npy") for n in z.namelist()}
+    except (OSError, zipfile.BadZipFile):
+        return False
+    return set(MAPPED_NPZ_KEYS) <= names
+
+
+def load_mapped_npz(
+    path: str | Path,
+    subjects: Iterable[int] | None = None,
+    *,
+    camera: Camera = ITOP_XTION,
+) -> list[Frame]:
+    """Frames of UTD-MHAD already mapped to ITOP-15 (the layout of ``utd_mhad_s1-4.npz``).
+
+    The layout: ``depth_mm`` (N, 240, 320) uint16 millimetres (flipped as
+    :func:`flip_depth` does), ``joints3d`` (N, 15, 3) float32 metres in the camera
+    frame, ``frame`` (N,) ids ``aA_sS_tT:k``. Each frame gets the same Person as
+    :class:`UTDDataset` gives (joints2d the projection through ``camera``,
+    visibility by the same heuristic, mask ``depth > 0``, valid = finite with z > 0)
+    and ``meta`` ``source`` / ``dataset`` ``"utd_mhad"``, ``id``, ``action``,
+    ``action_name``, ``subject``, ``trial``, ``depth_frame``, ``file``.
+
+    Args:
+        path: the ``.npz`` file.
+        subjects: keep only these subjects (1-8; default all).
+        camera: intrinsics (240x320).
+
+    Raises:
+        DataFormatError: unreadable file, a missing array, wrong shapes or dtypes, a bad id.
+    """
+    path = Path(path)
+    keep = _check_ids("subjects", subjects, NUM_SUBJECTS)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in MAPPED_NPZ_KEYS if k not in z.files]
+            if missing:
+                raise DataFormatError(
+                    f"{path}: no {missing} array(s); a mapped UTD-MHAD file holds "
+                    f"{list(MAPPED_NPZ_KEYS)}, found {sorted(z.files)}"
+                )
+            depth_mm, joints, ids = z["depth_mm"], z["joints3d"], z["frame"]
+    except DataFormatError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise DataFormatError(f"{path}: cannot read it as a mapped UTD-MHAD .npz ({exc})") from exc
+    n = len(ids)
+    if depth_mm.shape != (n, *DEPTH_SHAPE) or not np.issubdtype(depth_mm.dtype, np.integer):
+        raise DataFormatError(
+            f"{path}: depth_mm has shape {depth_mm.shape} dtype {depth_mm.dtype}, expected "
+            f"({n}, {DEPTH_SHAPE[0]}, {DEPTH_SHAPE[1]}) integer millimetres"
+        )
+    if joints.shape != (n, NUM_JOINTS, 3) or not np.issubdtype(joints.dtype, np.floating):
+        raise DataFormatError(
+            f"{path}: joints3d has shape {joints.shape} dtype {joints.dtype}, expected "
+            f"({n}, {NUM_JOINTS}, 3) float metres"
+        )
+    frames = []
+    for i in range(n):
+        m = _ID.match(str(ids[i]))
+        if m is None:
+            raise DataFormatError(f"{path}: frame[{i}] = {str(ids[i])!r}, expected 'aA_sS_tT:k'")
+        a, subj, trial, k = (int(g) for g in m.groups())
+        if keep is not None and subj not in keep:
+            continue
+        j3 = joints[i].astype(np.float32)
+        ok = np.all(np.isfinite(j3), axis=-1) & (np.nan_to_num(j3[:, 2]) > 0)
+        j3 = np.where(ok[:, None], j3, 0.0).astype(np.float32)
+        depth = depth_mm[i].astype(np.float32) / np.float32(1000.0)
+        uv = np.zeros((NUM_JOINTS, 2), np.float32)
+        if ok.any():
+            uv[ok] = camera.project(j3[ok])[0]
+        vis = _visible(depth, uv, j3[:, 2], ok)
+        person = Person(
+            joints3d=j3, joints2d=uv, visible=vis, mask=depth > 0, valid=ok, person_id=subj
+        )
+        meta = {
+            "source": "utd_mhad",
+            "dataset": "utd_mhad",
+            "id": str(ids[i]),
+            "action": a,
+            "action_name": UTD_ACTIONS.get(a, "unknown"),
+            "subject": subj,
+            "trial": trial,
+            "depth_frame": k,
+            "file": str(path),
+        }
+        frames.append(Frame(depth=depth, camera=camera, people=[person], meta=meta))
+    return frames

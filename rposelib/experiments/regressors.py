@@ -22,9 +22,10 @@ from typing import Any
 
 import torch
 
+from rposelib.checkpoints import load_checkpoint
 from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke, torch_device
 from rposelib.datasets.itop import ITOPDataset, itop_paths
-from rposelib.datasets.shards import load_tiny
+from rposelib.datasets.shards import frames_from_spec, load_tiny
 from rposelib.errors import ConfigError
 from rposelib.experiments.synthetic import SPLIT_SEEDS, prepare_synth_experiment, synth_lifted_sets
 from rposelib.metrics import tables_to_markdown
@@ -41,7 +42,9 @@ from rposelib.pose3d.regressor import SHIPPED_DIR, VARIANT_LABELS, VARIANTS, loa
 from rposelib.pose3d.train import (
     COMPACT,
     PAPER,
+    PairData,
     strip_training_state,
+    train_regressor,
     train_variants,
     variant_tables,
     with_overrides,
@@ -55,6 +58,8 @@ __all__ = [
     "train_synthetic_regressors",
     "evaluate_regressors",
     "ship_regressors",
+    "regressor_files",
+    "finetune_regressors",
 ]
 
 #: Where ``rpose train3d`` writes its checkpoints by default.
@@ -310,4 +315,158 @@ def ship_regressors(
             strip_training_state(p, out, half=True)
             print(f"{p} -> {out} ({out.stat().st_size / 1e6:.2f} MB)")
             written.append(out)
+    return written
+
+
+def regressor_files(folder: str | Path, setting: str = "itop") -> tuple[dict[str, Path], Path]:
+    """The regressor checkpoints of a folder and their prior.
+
+    ``compact-<variant>.pt`` (``rpose train3d``'s naming) or ``<setting>_<variant>.pt``
+    (``data/regressor``'s); the prior is ``prior.npz`` beside them, else the shipped
+    ``data/prior/<setting>_synth.npz``.
+
+    Returns:
+        ``(variant -> path, prior path)``.
+    """
+    folder = Path(folder)
+    found: dict[str, Path] = {}
+    for v in VARIANTS:
+        for name in (f"compact-{v}.pt", f"{setting}_{v}.pt"):
+            if (folder / name).is_file():
+                found[v] = folder / name
+                break
+    prior = folder / "prior.npz"
+    return found, prior if prior.is_file() else DATA_DIR / "prior" / f"{setting}_synth.npz"
+
+
+def finetune_regressors(
+    init: str | Path,
+    data: list[str] | tuple[str, ...],
+    *,
+    val: list[str] | tuple[str, ...] = (),
+    variants: tuple[str, ...] | list[str] = ("all",),
+    setting: str = "itop",
+    detector: str | None = None,
+    epochs: int = 20,
+    lr: float = 2e-4,
+    lr_halve_every: int = 8,
+    batch_size: int = 64,
+    mirror: bool = True,
+    seed: int = 0,
+    out: str | Path = BUILD_DIR / "regressor" / "finetuned",
+    threads: int | None = 1,
+    device: str = "cpu",
+) -> dict[str, Path]:
+    """Fine-tune regressors on the frames of any reader (``rpose train3d --init``).
+
+    The frames (:func:`rposelib.datasets.shards.frames_from_spec` specs: shard folders,
+    tiny sets, UTD-MHAD files or folders, mapped ``.npz``, with ``#subjects=`` /
+    ``#frames=`` filters) are detected with ``detector`` (default the shipped MPM),
+    lifted as the init regressors' pairs were (their recorded lifting options, their
+    prior) and matched to the labels; each variant then trains from its init
+    checkpoint (network and standardisation kept) for ``epochs`` at ``lr``.
+
+    Args:
+        init: folder of the regressors to start from (see :func:`regressor_files`).
+        data: training frame specs.
+        val: validation frame specs (printed each epoch; none = no validation).
+        variants: variants to fine-tune (``("all",)`` = every one found in ``init``).
+        setting: file prefix of shipped regressors and of the fallback prior.
+        detector: 2D detector checkpoint.
+        epochs, lr, lr_halve_every, batch_size, mirror, seed: the training.
+        out: folder of the fine-tuned ``compact-<variant>.pt`` (and ``prior.npz``).
+        threads: torch threads (None or 0 = torch's default).
+        device: torch device to train on.
+
+    Returns:
+        variant -> written checkpoint.
+    """
+    dev = torch_device(device)
+    if threads:
+        torch.set_num_threads(threads)
+    paths, prior_path = regressor_files(init, setting)
+    wanted = select_variants(list(variants))
+    paths = {v: p for v, p in paths.items() if v in wanted}
+    if not paths:
+        raise ConfigError(
+            f"no regressor checkpoints for {list(wanted)} in {init} (compact-<variant>.pt or "
+            f"{setting}_<variant>.pt)"
+        )
+    if not data:
+        raise ConfigError("train3d --init needs --data: the frames to fine-tune on")
+    prior = LimbPrior.load(prior_path)
+    infos = {
+        v: dict(load_checkpoint(p, kind="regressor").get("trained_on") or {})
+        for v, p in paths.items()
+    }
+    opts = lift_options_of(infos)
+    source = make_source("detector", detector, seed=seed)
+    frames = [f for spec in data for f in frames_from_spec(spec)]
+    val_frames = [f for spec in val for f in frames_from_spec(spec)]
+    modes = sorted({VARIANTS[v]["lifting"] for v in paths})
+    kps = source(frames)
+    vkps = source(val_frames) if val_frames else None
+    sets = {
+        m: build_lifted_set(
+            frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
+        )
+        for m in modes
+    }
+    vsets = (
+        {
+            m: build_lifted_set(
+                val_frames, source, prior, m, progress=False, keypoints=vkps, lift_options=opts
+            )
+            for m in modes
+        }
+        if val_frames
+        else {}
+    )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    prior.save(out / "prior.npz")
+    written = {}
+    for v, p in paths.items():
+        mode = VARIANTS[v]["lifting"]
+        train = PairData.from_lifted_set(sets[mode])
+        vpairs = PairData.from_lifted_set(vsets[mode]) if vsets else None
+        cfg = with_overrides(
+            COMPACT,
+            variant=v,
+            epochs=epochs,
+            lr=lr,
+            lr_halve_every=lr_halve_every,
+            batch_size=min(batch_size, max(len(train) // 2, 2)),
+            mirror=mirror,
+            seed=seed,
+        )
+        prov = dict(infos[v])
+        prov.update(
+            {
+                "finetuned_from": str(p),
+                "finetune_data": list(data),
+                "finetune_frames": len(frames),
+                "n_train_pairs": len(train),
+                "source": source.name,
+                "lift_options": opts.as_kwargs(),
+            }
+        )
+        ck = out / f"compact-{v}.pt"
+        _, hist = train_regressor(
+            cfg,
+            train,
+            vpairs,
+            checkpoint=ck,
+            trained_on=prov,
+            progress=False,
+            device=dev,
+            init=p,
+        )
+        h = hist[-1]
+        print(
+            f"{VARIANT_LABELS[v]:8s} fine-tuned {epochs} epochs on {len(train)} pairs of "
+            f"{len(frames)} frames: train loss {h['train_loss']:.4f}"
+            + (f", val AP@10cm {h['val_ap10']:.2f}" if "val_ap10" in h else "")
+        )
+        written[v] = ck
     return written

@@ -274,8 +274,9 @@ def train_regressor(
     trained_on: dict[str, Any] | None = None,
     progress: bool = True,
     device: str | torch.device = "cpu",
+    init: str | os.PathLike | None = None,
 ) -> tuple[PoseRegressor, list[dict[str, float]]]:
-    """Train one regressor variant.
+    """Train one regressor variant (from scratch, or fine-tuned from ``init``).
 
     Args:
         config: the hyper-parameters.
@@ -288,6 +289,10 @@ def train_regressor(
         progress: tqdm bars.
         device: where to train (``"cpu"``, ``"cuda"``, ...); the returned model
             is on the CPU, and checkpoints are always written from CPU tensors.
+        init: a regressor checkpoint of the same variant to fine-tune: its network
+            and its standardisation are kept (the new pairs are expressed in the
+            units the weights were trained in) and ``config``'s width, blocks and
+            dropout are ignored; optimiser and schedule start afresh with ``config``.
 
     Returns:
         The trained model (eval mode) and the per-epoch history
@@ -303,13 +308,17 @@ def train_regressor(
     device = torch.device(device)
     torch.manual_seed(config.seed)
     model = PoseRegressor(mcfg, stats).to(device)
+    ckpt_path = Path(checkpoint) if checkpoint is not None else None
+    if init is not None and not (resume and ckpt_path is not None and ckpt_path.is_file()):
+        model = load_regressor(init, variant=config.variant).to(device)
+        mcfg = model.config
+        stats = model.stats()
     opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=config.lr_halve_every, gamma=0.5)
     gen = torch.Generator().manual_seed(config.seed + 1)
     history: list[dict[str, float]] = []
     start_epoch = 0
 
-    ckpt_path = Path(checkpoint) if checkpoint is not None else None
     if resume and ckpt_path is not None and ckpt_path.is_file():
         model, ck = load_regressor(ckpt_path, return_checkpoint=True)
         extra = ck.get("extra") or {}
@@ -323,6 +332,7 @@ def train_regressor(
         if "optimizer" not in extra:
             raise CheckpointError(f"cannot resume from {ckpt_path}: it holds no training state")
         model.to(device).train()
+        mcfg = model.config
         stats = model.stats()
         opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
         opt.load_state_dict(extra["optimizer"])
