@@ -55,6 +55,7 @@ __all__ = [
     "Pipeline",
     "default_paths",
     "DEFAULT_PERSON_SCORE",
+    "default_person_score",
     "file_sha256",
 ]
 
@@ -65,6 +66,21 @@ DEFAULT_PERSON_SCORE = DATA_DIR / "prior" / "person_score.json"
 def file_sha256(path: str | os.PathLike) -> str:
     """Hex sha256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def default_person_score(detector: str | os.PathLike) -> PersonScore | None:
+    """The shipped person score if it was fitted for this detector file, else None.
+
+    A score is fitted on one detector's detections (its 2D scores, its false
+    people); :data:`DEFAULT_PERSON_SCORE` records that detector's sha256, and it is
+    only used with a detector file of the same bytes.
+    """
+    if not DEFAULT_PERSON_SCORE.is_file():
+        return None
+    score = PersonScore.load(DEFAULT_PERSON_SCORE)
+    if score.provenance.get("detector_sha256") != file_sha256(detector):
+        return None
+    return score
 
 
 def _keep_people(lp: LiftedPeople, keep: np.ndarray) -> LiftedPeople:
@@ -249,11 +265,7 @@ class Pipeline:
         det_path = Path(detector or paths["detector"])
         det = Detector.from_checkpoint(det_path, device=device)
         if isinstance(person_score, str) and person_score == "auto":
-            score = None
-            if DEFAULT_PERSON_SCORE.is_file():
-                cand = PersonScore.load(DEFAULT_PERSON_SCORE)
-                if cand.provenance.get("detector_sha256") == file_sha256(det_path):
-                    score = cand
+            score = default_person_score(det_path)
         elif person_score is None or isinstance(person_score, PersonScore):
             score = person_score
         else:

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+from support.real import write_utd_npz
 
 from rposelib.cli import main
 from rposelib.experiments.study import format_summary, summarize_frames
@@ -71,13 +72,24 @@ def test_reproduce_on_real_layouts(tmp_path):
     pan_test = fixtures.write_panoptic_sequence(
         generate("panoptic", 4, seed=24), tmp_path / "pan_b", "170407_haggling_b3"
     )
+    real = tmp_path / "real"  # stand-ins in the layout of ../shared/real
+    real.mkdir()
+    write_utd_npz(real, generate("itop", 40, seed=25))
+    ref = generate("itop", 1, seed=26)[0]
+    np.save(real / "ITOP_train_000000000053.npy", np.rint(ref.depth * 1000).astype(np.uint16))
     out = tmp_path / "build"
     argv = [
         "reproduce", "--smoke", "--no-notebooks", "--out", str(out),
-        "--itop", str(itop), "--panoptic", f"{pan_train},{pan_test}",
+        "--itop", str(itop), "--panoptic", f"{pan_train},{pan_test}", "--real", str(real),
     ]  # fmt: skip
     assert main(argv) == 0
     res = json.loads((out / "report" / "results.json").read_text())
+    real_res = res["real_frames"]
+    assert set(real_res["utd"]) == {"lifted", "rpose", "rpose_conf", "rpose_noprior", "creg"}
+    assert 0 <= real_res["utd"]["rpose"]["offset_free"]["mAP"] <= 100
+    assert real_res["reference"]["ITOP_train_000000000053.npy"]["standing"] == 1
+    report = (out / "report" / "report.md").read_text()
+    assert "## Real frames" in report and (out / "report" / "real_frames.png").is_file()
     assert res["table2_itop"]["data"] == "real itop data"
     assert res["table2_panoptic"]["data"] == "real panoptic data"
     assert (

@@ -34,11 +34,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rposelib import skeleton as sk
-from rposelib.benchmarks.real2d import UTD_TEST_SUBJECTS, utd_test_frames
-from rposelib.benchmarks.real3d import score_utd
 from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.config import BUILD_DIR, DATA_DIR
 from rposelib.experiments.detectors import train_detector
+from rposelib.experiments.real import UTD_TEST_SUBJECTS, score_utd, utd_test_frames
 from rposelib.experiments.regressors import finetune_regressors, regressor_files
 from rposelib.pipeline import Pipeline
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector

@@ -28,14 +28,13 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from rposelib.benchmarks.real3d import reference_people
-from rposelib.benchmarks.realism import KNOWN_PEOPLE
 from rposelib.config import DATA_DIR
 from rposelib.experiments.person_score import (
     detection_counts,
     fit_person_score,
     synthetic_detections,
 )
+from rposelib.experiments.real import KNOWN_PEOPLE, reference_people
 from rposelib.pipeline import DEFAULT_PERSON_SCORE, Pipeline, file_sha256
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.person_score import PersonScore

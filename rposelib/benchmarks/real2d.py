@@ -31,9 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from rposelib import skeleton as sk
-from rposelib.benchmarks.realism import KNOWN_PEOPLE, MIN_JOINTS
-from rposelib.datasets.utd import load_mapped_npz
-from rposelib.frames import Frame
+from rposelib.benchmarks.realism import MIN_JOINTS
+from rposelib.experiments.real import KNOWN_PEOPLE, utd_test_frames
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.train import evaluate_detector
 from rposelib.synth import generate
@@ -47,24 +46,6 @@ SEED = 777
 FRAMES = (60, 12)
 #: Every k-th UTD-MHAD frame of subjects 3-4 (default run, --quick).
 UTD_STRIDE = (2, 10)
-#: The UTD-MHAD subjects scored (1-2 are kept for fine-tuning, issue 16).
-UTD_TEST_SUBJECTS = (3, 4)
-
-
-def utd_test_frames(folder: Path, stride: int) -> list[Frame]:
-    """UTD-MHAD frames of subjects 3-4 from ``utd_mhad_s1-4.npz`` as :class:`Frame` objects.
-
-    Depth (240, 320) float32 metres; one person whose ``joints2d`` are the 3D
-    labels projected with :data:`~rposelib.camera.ITOP_XTION`; every joint visible.
-    Returns [] when the file is missing.
-    """
-    path = folder / "utd_mhad_s1-4.npz"
-    if not path.is_file():
-        return []
-    frames = load_mapped_npz(path, subjects=UTD_TEST_SUBJECTS)[::stride]
-    for f in frames:  # the tracker labels every joint: score them all
-        f.people[0].visible = f.people[0].valid.copy()
-    return frames
 
 
 def _parts(per_joint: np.ndarray) -> dict[str, float]:

@@ -36,141 +36,28 @@ from __future__ import annotations
 import argparse
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from rposelib import skeleton as sk
-from rposelib.benchmarks.real2d import UTD_TEST_SUBJECTS, utd_test_frames
-from rposelib.benchmarks.realism import KNOWN_PEOPLE
-from rposelib.config import DATA_DIR
-from rposelib.errors import ConfigError
-from rposelib.frames import Frame
-from rposelib.metrics.pose3d import PartTable, offset_free_errors
-from rposelib.pipeline import Pipeline, evaluate_pipeline
-from rposelib.pose2d.detector import Detector
-from rposelib.pose3d.prior import LimbPrior
-from rposelib.pose3d.regressor import VARIANT_LABELS, VARIANTS, load_regressor
+from rposelib.experiments.real import (
+    THRESHOLD,
+    UTD_TEST_SUBJECTS,
+    ModelSet,
+    model_pipelines,
+    parse_models,
+    reference_people,
+    score_utd,
+    utd_test_frames,
+)
+from rposelib.pose3d.regressor import VARIANT_LABELS
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
-__all__ = ["ModelSet", "parse_models", "UTDScores", "score_utd", "reference_people", "run"]
+__all__ = ["UTD_STRIDE", "run"]
 
 #: Every k-th UTD-MHAD frame of subjects 3-4 (default run, --quick).
 UTD_STRIDE = (2, 10)
-#: AP distance, metres.
-THRESHOLD = 0.10
-
-
-@dataclass(frozen=True)
-class ModelSet:
-    """A 2D detector and the regressors run after it.
-
-    Attributes:
-        label: name in the tables.
-        detector: detector checkpoint (None = the shipped MPM).
-        regressors: folder of ``compact-<variant>.pt`` files (``rpose train3d``)
-            with their ``prior.npz``, or of ``<setting>_<variant>.pt`` files
-            (``data/regressor``, prior from ``data/prior``); None = the shipped ones.
-        setting: ``"itop"`` or ``"panoptic"``, the shipped files' prefix.
-    """
-
-    label: str
-    detector: Path | None = None
-    regressors: Path | None = None
-    setting: str = "itop"
-
-    def regressor_paths(self) -> dict[str, Path]:
-        """variant -> checkpoint path, for every variant found."""
-        folder = self.regressors or DATA_DIR / "regressor"
-        found = {}
-        for v in VARIANTS:
-            for name in (f"compact-{v}.pt", f"{self.setting}_{v}.pt"):
-                if (folder / name).is_file():
-                    found[v] = folder / name
-                    break
-        return found
-
-    def prior_path(self) -> Path:
-        """The limb prior the regressors were trained with."""
-        if self.regressors is not None and (self.regressors / "prior.npz").is_file():
-            return self.regressors / "prior.npz"
-        return DATA_DIR / "prior" / f"{self.setting}_synth.npz"
-
-
-def parse_models(text: str) -> ModelSet:
-    """``[LABEL=]DETECTOR[,REGRESSOR_DIR]`` as a :class:`ModelSet` (checked to exist)."""
-    label, _, rest = text.rpartition("=")
-    det_text, _, reg_text = rest.partition(",")
-    det = Path(det_text) if det_text and det_text != "shipped" else None
-    reg = Path(reg_text) if reg_text else None
-    if det is not None and not det.is_file():
-        raise ConfigError(f"--models {text!r}: no detector checkpoint {det}")
-    if reg is not None and not reg.is_dir():
-        raise ConfigError(f"--models {text!r}: no regressor folder {reg}")
-    return ModelSet(label or text, det, reg)
-
-
-@dataclass
-class UTDScores:
-    """One variant's result on the UTD-MHAD test frames.
-
-    Attributes:
-        raw: per-joint AP / MPJPE against the labels as they are.
-        offset_free: the same after removing each joint's mean offset.
-        offsets: (J, 3) metres, the removed mean offsets (prediction - label).
-        found: ground-truth people matched (of ``people``).
-        people: ground-truth people.
-        false: accepted people matched to no one.
-    """
-
-    raw: PartTable
-    offset_free: PartTable
-    offsets: np.ndarray
-    found: int
-    people: int
-    false: int
-
-
-def _pipelines(models: ModelSet) -> dict[str, Pipeline]:
-    det = Detector.from_checkpoint(models.detector)
-    prior = LimbPrior.load(models.prior_path())
-    out = {"lifted": Pipeline(det, prior, None, "lifted")}
-    for v, path in models.regressor_paths().items():
-        reg, ck = load_regressor(path, variant=v, return_checkpoint=True)
-        opts = (ck.get("trained_on") or {}).get("lift_options")
-        out[v] = Pipeline(det, prior, reg, v, lift_options=opts)
-    return out
-
-
-def score_utd(pipeline: Pipeline, frames: Sequence[Frame]) -> UTDScores:
-    """Run ``pipeline`` on labelled frames (one person each) and score it raw and offset-free."""
-    ev = evaluate_pipeline(pipeline, frames, threshold=THRESHOLD)
-    gt = np.concatenate([f.joints3d() for f in frames])
-    pred = np.full(gt.shape, np.nan)
-    for g, (f, row) in enumerate(ev.match):
-        if row >= 0:
-            pred[g] = ev.results[f].people[row].joints3d
-    free, offsets = offset_free_errors(pred, gt, ev.valid)
-    return UTDScores(
-        raw=PartTable.from_errors(ev.errors, ev.valid, THRESHOLD),
-        offset_free=PartTable.from_errors(free, ev.valid, THRESHOLD),
-        offsets=offsets,
-        found=ev.report.n_matched,
-        people=ev.report.n_gt,
-        false=ev.report.n_false,
-    )
-
-
-def reference_people(pipeline: Pipeline, refs: Sequence) -> list[tuple[str, int, int | None]]:
-    """``(file, people accepted, people standing)`` on each unlabelled reference frame."""
-    out = []
-    for r in refs:
-        found = len(pipeline(r.depth, r.camera))
-        out.append((r.name, found, KNOWN_PEOPLE.get(r.name)))
-    return out
 
 
 def _cell(found: int, standing: int | None) -> str:
@@ -228,7 +115,7 @@ def run(
         "|---|" + "---:|" * len(refs),
     ]
     for m in sets:
-        pipes = _pipelines(m)
+        pipes = model_pipelines(m)
         if utd:
             for v, pipe in pipes.items():
                 s = score_utd(pipe, utd)

@@ -46,6 +46,7 @@ import numpy as np
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.errors import ConfigError
+from rposelib.experiments.real import KNOWN_PEOPLE
 from rposelib.pose2d.detector import Detector
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
 from rposelib.synth import PRESETS, get_preset, make_frame
@@ -70,16 +71,9 @@ UTD_FRAMES = (40, 12)
 #: A detection seeds a silhouette only with at least this many detected joints (the CNN's
 #: false people on furniture and in the Kinect v2's noisy periphery have 5-7, real ones 11-15).
 MIN_JOINTS = 8
-#: People in the unlabelled reference frames, from the reference folder's README.md ("1 person",
-#: "3 people"): the detections with the highest summed joint scores are kept, so that a false
-#: person the CNN finds on a panel or a chair does not enter the real statistics.
-KNOWN_PEOPLE = {
-    "ITOP_train_000000000053.npy": 1,
-    "ITOP_side_00_02254.npy": 1,
-    "panoptic_depth_02_000000005014.mat": 3,
-    "panoptic_pose3_depth_02_000000000326.mat": 1,
-}
-
+# People in the unlabelled reference frames: rposelib.experiments.real.KNOWN_PEOPLE; the
+# detections with the highest summed joint scores are kept, so that a false person the CNN
+# finds on a panel or a chair does not enter the real statistics.
 SENSOR_LABEL = {
     "xtion": "real Xtion (ITOP)",
     "kinect_v1": "real Kinect v1 (UTD-MHAD)",

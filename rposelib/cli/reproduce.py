@@ -26,6 +26,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
         "--panoptic", default=None, help="Panoptic sequence folders TRAIN[,TEST] (Kinect data)"
     )
     p.add_argument("--max-real-frames", type=int, default=None, help="limit real frames per split")
+    p.add_argument(
+        "--real",
+        default=None,
+        help="folder of real reference frames for the report's real-frames section "
+        "(default ../shared/real beside the checkout, when it exists)",
+    )
     p.add_argument("--frames", type=int, nargs=3, default=None, metavar=("TRAIN", "VAL", "TEST"))
     p.add_argument("--device", default="cpu", help="torch device (2D CNN and regressor training)")
     p.add_argument("--no-notebooks", action="store_true", help="do not execute the notebooks")

@@ -16,9 +16,13 @@ Stages (each timed; everything goes to ``OUT/report/``):
    (``data/regressor/<setting>_*.pt``, :func:`shipped_tables`) are scored on the
    same test people beside them.
 4. **cost per person**: the pipeline's time per stage on frames with 1 to 8 people.
-5. **report**: ``report.md`` with every table, figures (PNG), ``results.json``
-   (configuration, seeds, numbers, timings).
+5. **real frames** (when ``../shared/real/`` or ``--real DIR`` holds them,
+   :func:`rposelib.experiments.real.real_frames_section`): the shipped models on
+   real UTD-MHAD (Kinect v1) frames, AP raw and offset-free, and the people
+   accepted on real ITOP (Xtion) and Panoptic (Kinect v2) frames, with overlays.
 6. **notebooks**: executed into ``OUT/notebooks/`` (``--no-notebooks`` skips).
+7. **report**: ``report.md`` with every table, figures (PNG), ``results.json``
+   (configuration, seeds, numbers, timings).
 
 ``--itop DIR`` / ``--panoptic SEQ_DIR[,TEST_SEQ_DIR]`` run stage 3 on real data
 instead of the synthetic sets (ITOP side view: train/test splits; Panoptic: a
@@ -52,6 +56,7 @@ from rposelib.experiments.costs import (
 )
 from rposelib.experiments.detectors import train_detector
 from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.real import real_frames_section
 from rposelib.experiments.regressors import lift_options_of
 from rposelib.experiments.synthetic import SPLIT_SEEDS, Experiment, prepare_synth_experiment
 from rposelib.metrics import tables_to_markdown
@@ -72,6 +77,7 @@ from rposelib.pose3d.train import (
     with_overrides,
 )
 from rposelib.synth import generate
+from rposelib.synth.realism import reference_dir
 from rposelib.viz.charts import plot_cost, plot_parts
 
 TINY_SETS = ("itop_train", "itop_test", "panoptic_train", "panoptic_test")
@@ -97,6 +103,9 @@ class StudyOptions:
         itop: folder with the ITOP side-view ``.h5`` files (real data for stage 3).
         panoptic: Panoptic sequence folders ``TRAIN[,TEST]`` (real data for stage 3).
         max_real_frames: limit of real frames per split.
+        real: folder of real reference frames for the "real frames" section (None =
+            ``../shared/real`` beside the checkout when it exists, see
+            :func:`rposelib.synth.realism.reference_dir`).
         frames: synthetic (train, val, test) frames per setting (None = the defaults).
         device: torch device of the trainings.
         no_notebooks: do not execute the notebooks.
@@ -114,6 +123,7 @@ class StudyOptions:
     itop: str | None = None
     panoptic: str | None = None
     max_real_frames: int | None = None
+    real: str | None = None
     frames: tuple[int, int, int] | None = None
     device: str = "cpu"
     no_notebooks: bool = False
@@ -393,7 +403,7 @@ def run_study(args: StudyOptions) -> int:
         print(f"    ({name}: {timings[name]:.1f} s)", flush=True)
 
     t0 = time.perf_counter()
-    print("[1/6] data: the embedded synthetic datasets", flush=True)
+    print("[1/7] data: the embedded synthetic datasets", flush=True)
     rows = [summarize_frames(n, load_tiny(n)) for n in TINY_SETS]
     table = format_summary(rows)
     print(table, flush=True)
@@ -402,7 +412,7 @@ def run_study(args: StudyOptions) -> int:
     stage("data", t0)
 
     t0 = time.perf_counter()
-    print("[2/6] 2D: the detector and the Table 1 analogue", flush=True)
+    print("[2/7] 2D: the detector and the Table 1 analogue", flush=True)
     det_path = Path(args.detector) if args.detector else None
     if args.train2d:
         det_path = train_2d_detector(out, args.train2d_minutes, args.seed, smoke, args.device)
@@ -419,7 +429,7 @@ def run_study(args: StudyOptions) -> int:
     trained: dict[str, dict] = {}
     for setting in args.settings:
         t0 = time.perf_counter()
-        print(f"[3/6] 3D, {setting} setting: pairs, four regressors, Table 2 analogue", flush=True)
+        print(f"[3/7] 3D, {setting} setting: pairs, four regressors, Table 2 analogue", flush=True)
         r = run_setting(setting, args, source, out)
         trained[setting] = r
         print(r["markdown"], flush=True)
@@ -441,7 +451,7 @@ def run_study(args: StudyOptions) -> int:
 
     if "panoptic" in trained:
         t0 = time.perf_counter()
-        print("[4/6] cost per person: pipeline stages on frames with 1-8 people", flush=True)
+        print("[4/7] cost per person: pipeline stages on frames with 1-8 people", flush=True)
         r = trained["panoptic"]
         pipe = Pipeline(
             Detector.from_checkpoint(det_path, device=args.device),
@@ -464,10 +474,28 @@ def run_study(args: StudyOptions) -> int:
         stage("cost_per_person", t0)
 
     status = 0
+    t0 = time.perf_counter()
+    real_dir = Path(args.real) if args.real else reference_dir()
+    print(f"[5/7] real frames: the shipped models on real sensors ({real_dir})", flush=True)
+    real_md, real_res = real_frames_section(
+        real_dir, report_dir, stride=20 if smoke else 2, detector=args.detector
+    )
+    if real_md:
+        print(real_md, flush=True)
+        md.append("## Real frames\n\n" + real_md)
+        results["real_frames"] = real_res
+    else:
+        print(f"    no real frames in {real_dir}; see ../shared/real/README.md", flush=True)
+        md.append(
+            f"## Real frames\n\nNo real frames found in `{real_dir}` (pass `--real DIR`; "
+            "the files and their sources are listed in `../shared/real/README.md`).\n"
+        )
+    stage("real_frames", t0)
+
     if not args.no_notebooks:
         t0 = time.perf_counter()
         mode = "default" if args.full_notebooks else "smoke"
-        print(f"[5/6] notebooks ({mode} mode): executing into {out / 'notebooks'}", flush=True)
+        print(f"[6/7] notebooks ({mode} mode): executing into {out / 'notebooks'}", flush=True)
         res = execute_notebooks(out / "notebooks", smoke=not args.full_notebooks)
         nb_md = "| notebook | seconds | status |\n|---|---|---|\n" + "".join(
             f"| {n} | {s:.1f} | {st} |\n" for n, s, st in res
@@ -476,7 +504,7 @@ def run_study(args: StudyOptions) -> int:
         status = 1 if any(not st.startswith("ok") for _, _, st in res) else 0
         stage("notebooks", t0)
 
-    print("[6/6] report", flush=True)
+    print("[7/7] report", flush=True)
     timings["total"] = time.perf_counter() - t_all
     md.append(
         "## Timings\n\n| stage | seconds |\n|---|---|\n"

@@ -33,6 +33,7 @@ __all__ = [
     "clip_segments",
     "edge_markers",
     "plot_frame_2d",
+    "plot_frames_grid",
     "resize_maps",
     "heatmap_overlay",
     "plot_heatmaps",
@@ -308,6 +309,53 @@ def plot_frame_2d(
     if legend and (frame.people or pred2d is not None):
         ax.legend(loc="lower right", fontsize=7, framealpha=0.6)
     return ax
+
+
+def plot_frames_grid(
+    frames: Sequence[Frame],
+    preds: Sequence[np.ndarray | None],
+    titles: Sequence[str] | None = None,
+    ncols: int = 3,
+    width: float = 4.0,
+) -> plt.Figure:
+    """Several frames side by side, each with its ground truth (solid) and predictions (dashed).
+
+    Frames of different sizes share the grid (each axes keeps its image's aspect).
+
+    Args:
+        frames: the frames (a frame without people shows only the predictions).
+        preds: per frame, (P, J, 2|3) keypoints or None.
+        titles: per frame, a title (default none).
+        ncols: columns of the grid.
+        width: inches per column.
+
+    Returns:
+        The figure.
+    """
+    if len(preds) != len(frames) or (titles is not None and len(titles) != len(frames)):
+        raise ShapeError(
+            f"{len(frames)} frames, {len(preds)} predictions, "
+            f"{'no' if titles is None else len(titles)} titles: expected one of each per frame"
+        )
+    n = max(len(frames), 1)
+    ncols = max(1, min(int(ncols), n))
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, 0.8 * width * nrows))
+    axes = np.atleast_1d(axes).ravel()
+    for i, ax in enumerate(axes):
+        if i >= len(frames):
+            ax.set_axis_off()
+            continue
+        plot_frame_2d(
+            frames[i],
+            preds[i],
+            ax=ax,
+            title=None if titles is None else titles[i],
+            legend=False,
+        )
+        ax.title.set_fontsize(8)
+    fig.tight_layout()
+    return fig
 
 
 def resize_maps(maps: np.ndarray, size: tuple[int, int]) -> np.ndarray:
