@@ -35,6 +35,7 @@ from rposelib.viz.overlay import (
     draw_skeleton_2d,
     heatmap_overlay,
     plot_frame_2d,
+    plot_frames_grid,
     plot_heatmaps,
     plot_pafs,
 )
@@ -74,6 +75,7 @@ __all__ = [
     "pick_comparison_case",
     "use_notebook_renderer",
     "plot_frame_2d",
+    "plot_frames_grid",
     "plot_heatmaps",
     "plot_pafs",
     "skeleton_traces",
