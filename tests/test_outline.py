@@ -61,3 +61,50 @@ def test_joint_confidences_read_the_map_at_the_joints() -> None:
     assert np.nanmean(ok) > 0.3  # the shipped MPM is sure where a synthetic person stands
     with pytest.raises(ShapeError, match="joint sets"):
         det.joint_confidences(f.depth, [j2, j2])
+
+
+def _realistic_detectors() -> list[str]:
+    """The committed detectors trained on the realistic world (its presets in their provenance)."""
+    from rposelib.checkpoints import load_checkpoint
+    from rposelib.config import DATA_DIR
+
+    out = []
+    for path in sorted((DATA_DIR / "pose2d").glob("*.pt")):
+        prov = load_checkpoint(path, kind="pose2d").get("trained_on") or {}
+        if "_v2" in str(prov.get("synth") or "") + str(prov.get("command") or ""):
+            out.append(path.name)
+    return out
+
+
+@pytest.mark.parametrize("name", _realistic_detectors())
+def test_a_realistic_world_detector_ignores_the_zero_outline(name) -> None:
+    """Issue 16: adding or removing a 1-px zero outline around the people of real-like
+    frames moves the CNN's peak confidences at the joints by < 0.03 on average."""
+    from rposelib.config import DATA_DIR
+
+    det = Detector.from_checkpoint(DATA_DIR / "pose2d" / name)
+    frames = generate("itop_v2", 8, seed=778)
+    masks = [[p.mask for p in f.people] for f in frames]
+    joints = [np.stack([p.joints2d for p in f.people]) for f in frames]
+    vis = np.concatenate([np.stack([p.visible for p in f.people]) for f in frames])
+    variants = {
+        "as is": [f.depth for f in frames],
+        "outline added": [
+            with_zero_outline(f.depth, m) for f, m in zip(frames, masks, strict=True)
+        ],
+        "outline removed": [
+            without_zero_outline(f.depth, m) for f, m in zip(frames, masks, strict=True)
+        ],
+    }
+    conf = {
+        k: np.concatenate(det.joint_confidences(np.stack(d), joints))[vis]
+        for k, d in variants.items()
+    }
+    assert np.nanmean(conf["as is"]) > 0.5  # it does see the people
+    for k in ("outline added", "outline removed"):
+        change = float(np.nanmean(np.abs(conf[k] - conf["as is"])))
+        assert change < 0.03, f"{name}: {k} moves the peak confidences by {change:.3f}"
+
+
+def test_there_is_a_realistic_world_detector_to_check() -> None:
+    assert _realistic_detectors(), "no detector in data/pose2d was trained on the realistic world"
