@@ -14,7 +14,11 @@ from rposelib.experiments.detectors import publish_detector
 
 def _cmd(args: argparse.Namespace) -> int:
     res = publish_detector(
-        args.src, args.dst, tune_frames=args.tune_frames, tune_seed=args.tune_seed
+        args.src,
+        args.dst,
+        tune_frames=args.tune_frames,
+        tune_seed=args.tune_seed,
+        presets=tuple(args.presets),
     )
     print(
         f"wrote {args.dst}: grouping {res['grouping']}, flip test {res['flip_test']}, "
@@ -35,4 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="fresh synthetic frames per preset (0 = no tuning)",
     )
     p.add_argument("--tune-seed", type=int, default=99, help="their seed (off the test seeds)")
+    p.add_argument(
+        "--presets",
+        nargs="+",
+        default=["itop", "panoptic"],
+        help="synthetic presets of the tuning frames (e.g. itop_v2 panoptic_v2@itop for a "
+        "detector of the realistic world)",
+    )
     p.set_defaults(func=_cmd)

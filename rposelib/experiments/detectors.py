@@ -146,6 +146,7 @@ def publish_detector(
     tune_seed: int = 99,
     notes: dict[str, Any] | None = None,
     flip_options: Sequence[bool] = (False, True),
+    presets: Sequence[str] = ("itop", "panoptic"),
 ) -> dict[str, Any]:
     """Publish a trained pose2d checkpoint: model only, optionally tuned grouping thresholds.
 
@@ -159,6 +160,7 @@ def publish_detector(
         tune_seed: generator seed of the tuning frames (keep it off the test seeds).
         notes: merged into the checkpoint's ``trained_on``.
         flip_options: flip-test settings tried when tuning.
+        presets: synthetic presets of the tuning frames.
 
     Returns:
         ``{"grouping", "flip_test", "val_f" (per preset), "tuning"}``.
@@ -170,9 +172,7 @@ def publish_detector(
     val_f: dict[str, float] = {}
     prov = dict(ck.get("trained_on") or {})
     if tune_frames > 0:
-        frames = {
-            p: list(synth_frames(p, tune_frames, tune_seed, False)) for p in ("itop", "panoptic")
-        }
+        frames = {p: list(synth_frames(p, tune_frames, tune_seed, False)) for p in presets}
         best_mean = -1.0
         for flip in flip_options:
             det.flip_test = bool(flip)
@@ -187,6 +187,7 @@ def publish_detector(
                 val_f = fs
         prov["grouping_tuned_on"] = {
             "frames_per_preset": tune_frames,
+            "presets": list(presets),
             "seed": tune_seed,
             "val_f": val_f,
         }
