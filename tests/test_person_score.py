@@ -192,3 +192,19 @@ def test_labelled_detections_label_the_true_people(frame) -> None:
     assert data.labels.sum() >= 2  # the shipped MPM finds these synthetic people
     c = detection_counts(data)
     assert c["true"] == int(data.labels.sum()) and 0 < c["recall"] <= 1
+
+
+def test_the_people_benchmark_counts_with_and_without_the_score(tmp_path, monkeypatch) -> None:
+    from rposelib.benchmarks import BENCHMARKS, people
+
+    monkeypatch.setattr(people, "TEST_MIX", ((("itop", 2),), (("itop", 2),)))
+    ref = generate("itop", 1, seed=26)[0]  # a stand-in for a real ITOP frame
+    np.save(tmp_path / "ITOP_train_000000000053.npy", np.rint(ref.depth * 1000).astype(np.uint16))
+    table = people.run(quick=True, real=tmp_path)
+    rows = [r for r in table.splitlines() if r.startswith("| mpm_synth.pt")]
+    assert [r.split("|")[2].strip() for r in rows] == ["acceptance rule", "+ person score"]
+    for r in rows:
+        cells = [c.strip() for c in r.strip("|").split("|")]
+        assert 0 <= float(cells[3]) <= 1 and 0 <= float(cells[4]) <= 1
+        assert cells[6].endswith("/1")
+    assert "people" in BENCHMARKS
