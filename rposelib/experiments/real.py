@@ -25,18 +25,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 
+from rposelib import skeleton as sk
 from rposelib.config import DATA_DIR
 from rposelib.datasets.utd import load_mapped_npz
 from rposelib.errors import ConfigError
 from rposelib.experiments.regressors import regressor_files
 from rposelib.frames import Frame
 from rposelib.metrics.pose3d import PartTable, offset_free_errors
-from rposelib.pipeline import Pipeline, evaluate_pipeline
-from rposelib.pose2d.detector import Detector
+from rposelib.pipeline import Pipeline, default_person_score, evaluate_pipeline
+from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.prior import LimbPrior
-from rposelib.pose3d.regressor import load_regressor
+from rposelib.pose3d.regressor import VARIANT_LABELS, load_regressor
+from rposelib.synth.realism import load_reference_frames
+from rposelib.viz.overlay import plot_frames_grid
 
 __all__ = [
     "KNOWN_PEOPLE",
@@ -212,15 +216,6 @@ def real_frames_section(
     Returns:
         ``(markdown, results)``; ``("", {})`` when ``folder`` holds none of the files.
     """
-    import matplotlib.pyplot as plt
-
-    from rposelib import skeleton as sk
-    from rposelib.pipeline import default_person_score
-    from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
-    from rposelib.pose3d.regressor import VARIANT_LABELS
-    from rposelib.synth.realism import load_reference_frames
-    from rposelib.viz.overlay import plot_frames_grid
-
     folder = Path(folder)
     utd = utd_test_frames(folder, stride)
     refs = [r for r in load_reference_frames(folder, utd_frames=0) if r.joints2d is None]
