@@ -18,6 +18,9 @@ shipped ``data/pose2d/mpm_synth.pt`` and ``data/regressor/itop_*.pt``) this prin
   folder's README), so a person accepted on furniture or on the floor shows as
   one too many.
 
+The pipelines apply the shipped person score where ``Pipeline.from_pretrained``
+would: with the detector it was fitted for.
+
 The offset is fitted on the very frames it is removed from, so the offset-free
 number is an upper bound of what a fixed correction would give; it is printed
 beside the raw one, never instead.
@@ -39,6 +42,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rposelib import skeleton as sk
+from rposelib.config import DATA_DIR
 from rposelib.experiments.real import (
     THRESHOLD,
     UTD_TEST_SUBJECTS,
@@ -49,6 +53,8 @@ from rposelib.experiments.real import (
     score_utd,
     utd_test_frames,
 )
+from rposelib.pipeline import default_person_score
+from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
 from rposelib.pose3d.regressor import VARIANT_LABELS
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
@@ -115,7 +121,8 @@ def run(
         "|---|" + "---:|" * len(refs),
     ]
     for m in sets:
-        pipes = model_pipelines(m)
+        det_path = m.detector or DATA_DIR / DEFAULT_CHECKPOINT
+        pipes = model_pipelines(m, person_score=default_person_score(det_path))
         if utd:
             for v, pipe in pipes.items():
                 s = score_utd(pipe, utd)
