@@ -71,16 +71,14 @@ def file_sha256(path: str | os.PathLike) -> str:
 def default_person_score(detector: str | os.PathLike) -> PersonScore | None:
     """The shipped person score if it was fitted for this detector file, else None.
 
-    A score is fitted on one detector's detections (its 2D scores, its false
-    people); :data:`DEFAULT_PERSON_SCORE` records that detector's sha256, and it is
-    only used with a detector file of the same bytes.
+    A score is fitted on detections of given detectors (their 2D scores, their
+    false people); :data:`DEFAULT_PERSON_SCORE` records those detectors' sha256, and
+    it is only used with a detector file of the same bytes as one of them.
     """
     if not DEFAULT_PERSON_SCORE.is_file():
         return None
     score = PersonScore.load(DEFAULT_PERSON_SCORE)
-    if score.provenance.get("detector_sha256") != file_sha256(detector):
-        return None
-    return score
+    return score if score.fitted_for(file_sha256(detector)) else None
 
 
 def _keep_people(lp: LiftedPeople, keep: np.ndarray) -> LiftedPeople:
@@ -256,9 +254,9 @@ class Pipeline:
                 checkpoint, see :meth:`LiftOptions.from_record`), and for ``"lifted"``
                 ``LiftOptions()``.
             person_score: ``"auto"`` = the shipped :data:`DEFAULT_PERSON_SCORE` when
-                it was fitted for this detector file (its ``provenance["detector_sha256"]``
-                equals the file's sha256; a score fitted for another detector's scores
-                would reject the wrong people), else none; a path or a
+                it was fitted for this detector file (the file's sha256 is among its
+                ``provenance["detector_sha256"]``; a score fitted for another detector's
+                scores would reject the wrong people), else none; a path or a
                 :class:`PersonScore` = that score; None = the acceptance rule alone.
         """
         paths = default_paths(setting, variant)

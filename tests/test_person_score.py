@@ -174,7 +174,7 @@ def test_from_pretrained_uses_the_shipped_score_only_with_its_detector(
     ps.provenance = {"detector_sha256": "0" * 64}
     ps.save(path)
     assert Pipeline.from_pretrained("lifted").person_score is None  # fitted for another one
-    ps.provenance = {"detector_sha256": file_sha256(det_path)}
+    ps.provenance = {"detector_sha256": ["1" * 64, file_sha256(det_path)]}  # pooled fit
     ps.save(path)
     pipe = Pipeline.from_pretrained("lifted")
     assert pipe.person_score is not None

@@ -62,7 +62,7 @@ def score_for(detector: str | os.PathLike | None, score: str | os.PathLike | Non
     path = Path(detector) if detector is not None else DATA_DIR / DEFAULT_CHECKPOINT
     if DEFAULT_PERSON_SCORE.is_file():
         shipped = PersonScore.load(DEFAULT_PERSON_SCORE)
-        if shipped.provenance.get("detector_sha256") == file_sha256(path):
+        if shipped.fitted_for(file_sha256(path)):
             return shipped
     return fit_person_score(path)
 

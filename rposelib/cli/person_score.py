@@ -3,15 +3,16 @@
 The score (:mod:`rposelib.pose3d.person_score`) is a logistic regression on the
 evidence that a detection the acceptance rule kept is a person (landmarks found,
 2D scores, limb lengths against the prior, shoulder width, depth spread),
-fitted on the detector's own detections of synthetic furnished scenes
-(:data:`rposelib.experiments.person_score.TRAIN_MIX`) and thresholded to keep
-``--recall`` of the true people. Example (the command behind
-``data/prior/person_score.json``)::
+fitted on the detections of synthetic furnished scenes
+(:data:`rposelib.experiments.person_score.TRAIN_MIX`) of one or more detectors
+(pooled: a good detector makes too few false people to learn from alone) and
+thresholded to keep ``--recall`` of the true people. Example::
 
-    rpose person-score --seed 31 --out data/prior/person_score.json
+    rpose person-score --detector data/pose2d/mpm_synth.pt OLD.pt --seed 31 \
+        --out data/prior/person_score.json
 
-``Pipeline.from_pretrained`` applies the shipped file only with the detector it
-was fitted for (sha256 recorded in the file).
+``Pipeline.from_pretrained`` applies the shipped file only with a detector it
+was fitted for (their sha256 are recorded in the file).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from rposelib.pose3d.person_score import FEATURE_NAMES
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    score = fit_person_score(args.detector, seed=args.seed, recall=args.recall, out=args.out)
+    dets = args.detector or [None]
+    score = fit_person_score(dets, seed=args.seed, recall=args.recall, out=args.out)
     prov = score.provenance
     print(
         f"wrote {args.out}: {prov['detections']} detections ({prov['people_detected']} people, "
@@ -43,7 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--detector", default=None, help="detector checkpoint (default: shipped)")
+    p.add_argument(
+        "--detector",
+        nargs="*",
+        default=[],
+        help="detector checkpoint(s) whose detections are pooled (default: the shipped one)",
+    )
     p.add_argument("--seed", type=int, default=31, help="seed of the synthetic frames")
     p.add_argument("--recall", type=float, default=0.98, help="share of the true people to keep")
     p.add_argument("--out", default=str(DEFAULT_PATH), help="JSON file to write")

@@ -152,35 +152,57 @@ def synthetic_detections(
 
 
 def fit_person_score(
-    detector: str | Path | None = None,
+    detector: str | Path | None | Sequence[str | Path | None] = None,
     mix: Sequence[tuple[str, int]] = TRAIN_MIX,
     seed: int = 31,
     recall: float = 0.98,
     out: str | Path | None = None,
 ) -> PersonScore:
-    """Fit the person score of ``detector`` (default the shipped MPM) on synthetic frames.
+    """Fit the person score on the detections of one or more detectors (synthetic frames).
+
+    A well-trained detector makes few false people on the fitting frames (a few in
+    several hundred detections), too few to learn what clutter looks like; pooling
+    the detections of several detectors of the same architecture (e.g. the shipped
+    one and its predecessor) gives the score the negatives it needs. The score is
+    recorded as fitted for each of them (``provenance["detector_sha256"]``, a list).
 
     Args:
-        detector: detector checkpoint.
+        detector: detector checkpoint(s) (None = the shipped MPM).
         mix: ``(preset, frames)`` to fit on.
         seed: seed of the frames (the benchmark's test frames use another).
-        recall: share of the true people the threshold keeps on the fitting frames.
+        recall: share of the true people (pooled) the threshold keeps on the fitting frames.
         out: write the score there as JSON.
     """
-    det = Detector.from_checkpoint(detector)
-    det_path = Path(det.meta["path"])
-    data = synthetic_detections(det, mix, seed)
+    many = isinstance(detector, (list, tuple))
+    paths = list(detector) if many else [detector]  # type: ignore[list-item]
+    parts, names, shas, counts = [], [], [], []
+    for d in paths:
+        det = Detector.from_checkpoint(d)
+        det_path = Path(det.meta["path"])
+        data = synthetic_detections(det, mix, seed)
+        parts.append(data)
+        names.append(det_path.name)
+        shas.append(hashlib.sha256(det_path.read_bytes()).hexdigest())
+        counts.append(
+            {
+                "detector": det_path.name,
+                "detections": int(len(data.labels)),
+                "false_detections": int((~data.labels).sum()),
+            }
+        )
+    data = LabelledDetections.concat(parts)
+    given = " ".join(str(d) for d in paths if d is not None) or names[0]
     prov = {
-        "detector": det_path.name,
-        "detector_sha256": hashlib.sha256(det_path.read_bytes()).hexdigest(),
+        "detector": names,
+        "detector_sha256": shas,
         "frames": [[p, int(n)] for p, n in mix],
         "seed": int(seed),
         "recall_target": recall,
+        "per_detector": counts,
         "detections": int(len(data.labels)),
         "people_detected": int(data.labels.sum()),
         "false_detections": int((~data.labels).sum()),
-        "command": f"rpose person-score --detector {detector or det_path.name} --seed {seed} "
-        f"--recall {recall}",
+        "command": f"rpose person-score --detector {given} --seed {seed} --recall {recall}",
     }
     score = PersonScore.fit(
         data.features, data.labels, scoring_lengths(), recall=recall, provenance=prov

@@ -288,6 +288,12 @@ class PersonScore:
         model.threshold = float(min(max(s[k] - 1e-9, 0.0), 0.5)) if len(s) else 0.5
         return model
 
+    def fitted_for(self, sha256: str) -> bool:
+        """True when ``provenance["detector_sha256"]`` (one hex string or a list) holds it."""
+        rec = self.provenance.get("detector_sha256")
+        shas = [rec] if isinstance(rec, str) else list(rec or [])
+        return sha256 in shas
+
     # -- files ---------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         return {
