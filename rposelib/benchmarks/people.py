@@ -35,7 +35,7 @@ from rposelib.experiments.person_score import (
     synthetic_detections,
 )
 from rposelib.experiments.real import KNOWN_PEOPLE, reference_people
-from rposelib.pipeline import DEFAULT_PERSON_SCORE, Pipeline, file_sha256
+from rposelib.pipeline import Pipeline, default_person_score
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
@@ -60,11 +60,7 @@ def score_for(detector: str | os.PathLike | None, score: str | os.PathLike | Non
     if score is not None:
         return PersonScore.load(score)
     path = Path(detector) if detector is not None else DATA_DIR / DEFAULT_CHECKPOINT
-    if DEFAULT_PERSON_SCORE.is_file():
-        shipped = PersonScore.load(DEFAULT_PERSON_SCORE)
-        if shipped.fitted_for(file_sha256(path)):
-            return shipped
-    return fit_person_score(path)
+    return default_person_score(path) or fit_person_score(path)
 
 
 def run(

@@ -15,7 +15,6 @@ Panoptic-like frames with props) are where the false people come from.
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 from rposelib.config import DATA_DIR
 from rposelib.frames import Frame
 from rposelib.metrics.pose2d import match_people_2d
-from rposelib.pipeline import Pipeline
+from rposelib.pipeline import Pipeline, file_sha256
 from rposelib.pose2d.detector import Detector
 from rposelib.pose3d.person_score import PersonScore, limb_length_stats, person_features
 from rposelib.pose3d.prior import LimbPrior
@@ -182,7 +181,7 @@ def fit_person_score(
         data = synthetic_detections(det, mix, seed)
         parts.append(data)
         names.append(det_path.name)
-        shas.append(hashlib.sha256(det_path.read_bytes()).hexdigest())
+        shas.append(file_sha256(det_path))
         counts.append(
             {
                 "detector": det_path.name,

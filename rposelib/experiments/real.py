@@ -105,13 +105,17 @@ class ModelSet:
     regressors: Path | None = None
     setting: str = "itop"
 
+    def files(self) -> tuple[dict[str, Path], Path]:
+        """``(variant -> checkpoint path, prior path)``, see :func:`regressor_files`."""
+        return regressor_files(self.regressors or DATA_DIR / "regressor", self.setting)
+
     def regressor_paths(self) -> dict[str, Path]:
         """variant -> checkpoint path, for every variant found."""
-        return regressor_files(self.regressors or DATA_DIR / "regressor", self.setting)[0]
+        return self.files()[0]
 
     def prior_path(self) -> Path:
         """The limb prior the regressors were trained with."""
-        return regressor_files(self.regressors or DATA_DIR / "regressor", self.setting)[1]
+        return self.files()[1]
 
 
 def parse_models(text: str) -> ModelSet:
