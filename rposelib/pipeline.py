@@ -7,6 +7,10 @@ Stages, each timed (:attr:`Pipeline.last_timings`, seconds)::
     "lifting"    lifting, acceptance rule, person score, missed-joint recovery (all frames at once)
     "regressor"  the residual (or coordinate) regressor             (one batch for all people)
 
+:meth:`Pipeline.track` runs the same stages over a stream of frames and links
+people over time with :class:`rposelib.pose3d.tracking.Tracker` (identities,
+optional One-Euro smoothing); its results add a ``"tracking"`` time.
+
 Variants (``variant=``): ``"rpose"``, ``"rpose_conf"`` (R-Pose*),
 ``"rpose_noprior"`` (R-Pose⁻), ``"creg"`` (C-Reg), and ``"lifted"`` (the
 lifted pose with the prior's recovery and no regressor: the baseline every
@@ -24,7 +28,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -35,6 +39,7 @@ from tqdm.auto import tqdm
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
+from rposelib.frames import Frame
 from rposelib.metrics import PartTable, frame_errors
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.grouping import group
@@ -43,6 +48,7 @@ from rposelib.pose3d.people import LiftedPeople, lift_people
 from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import load_regressor
+from rposelib.pose3d.tracking import Tracker, TrackerConfig
 from rposelib.skeleton import NUM_JOINTS
 
 __all__ = [
@@ -138,6 +144,10 @@ class PersonPose3D:
         recovered: (J,) bool, missed joints filled by the prior (or the dummy fill).
         depth_recovered: (J,) bool, detected joints whose depth came from the neighbourhood.
         confidence: (J,) float32, the R-Pose* confidence column.
+        track_id: identity over time (:meth:`Pipeline.track`; ``-1`` = not tracked
+            or a tentative track).
+        joints3d_raw: (J, 3) float32 metres, the pose before temporal smoothing
+            (None when :meth:`Pipeline.track` did not smooth; ``joints3d`` is then raw).
     """
 
     joints3d: np.ndarray
@@ -147,6 +157,8 @@ class PersonPose3D:
     recovered: np.ndarray
     depth_recovered: np.ndarray
     confidence: np.ndarray
+    track_id: int = -1
+    joints3d_raw: np.ndarray | None = None
 
 
 @dataclass
@@ -158,11 +170,21 @@ class FrameResult:
         rejected: ``(detection index, reason)`` of every detection the
             acceptance rule dropped.
         num_detections: people the 2D stage found (accepted + rejected).
+        index: the frame's position in the stream (:meth:`Pipeline.track`).
+        timestamp: seconds (:meth:`Pipeline.track`; None from :meth:`Pipeline.run`).
+        timings: this frame's share of each stage's seconds (:meth:`Pipeline.track`).
     """
 
     people: list[PersonPose3D] = field(default_factory=list)
     rejected: list[tuple[int, str]] = field(default_factory=list)
     num_detections: int = 0
+    index: int = 0
+    timestamp: float | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def track_ids(self) -> np.ndarray:
+        """(P,) int64 identities of the people (-1 = untracked or tentative)."""
+        return np.array([p.track_id for p in self.people], np.int64)
 
     def joints3d(self) -> np.ndarray:
         """(P, J, 3) float32 metres."""
@@ -429,6 +451,104 @@ class Pipeline:
             results[f].rejected.append((int(row - starts[f]), reason))
         self.last_timings = timings
         return results
+
+    def track(
+        self,
+        frames: Iterable[np.ndarray | Frame],
+        camera: Camera | None = None,
+        *,
+        fps: float = 30.0,
+        tracker: Tracker | TrackerConfig | None = None,
+        batch_size: int = 1,
+    ) -> Iterator[FrameResult]:
+        """People in a stream of frames, with identities kept over time.
+
+        Frames are read lazily and run ``batch_size`` at a time (1 = lowest latency;
+        larger batches keep both cores busy offline); each result is yielded as soon
+        as its batch is done.
+
+        Args:
+            frames: depth arrays (H, W) float32 metres, or :class:`rposelib.frames.Frame`
+                records (their camera and time stamp are used: ``meta["time_s"]`` or
+                ``meta["timestamp_ms"]``).
+            camera: the intrinsics of depth arrays (required for them; a Frame's own
+                camera must equal it when both are given).
+            fps: frame rate for frames without a time stamp (frame ``i`` at ``i / fps`` s).
+            tracker: a :class:`~rposelib.pose3d.tracking.Tracker` (its state carries on),
+                a :class:`~rposelib.pose3d.tracking.TrackerConfig`, or None for the
+                defaults (with One-Euro smoothing).
+            batch_size: frames per CNN batch.
+
+        Yields:
+            One :class:`FrameResult` per frame, in order, with ``index``, ``timestamp``,
+            ``timings`` (this frame's share of each stage plus ``"tracking"``) and each
+            person's ``track_id`` (and ``joints3d_raw`` when smoothing is on).
+        """
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueRangeError(f"fps must be > 0, got {fps!r}")
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueRangeError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if tracker is None or isinstance(tracker, TrackerConfig):
+            tracker = Tracker(tracker)
+        if not isinstance(tracker, Tracker):
+            raise ConfigError(
+                f"tracker must be a Tracker, a TrackerConfig or None, got {type(tracker).__name__}"
+            )
+        smooth = tracker.config.smoothing is not None
+        buf: list[tuple[int, np.ndarray, Camera, float]] = []
+
+        def flush() -> Iterator[FrameResult]:
+            cam = buf[0][2]
+            results = self.run([b[1] for b in buf], cam)
+            share = {k: v / len(buf) for k, v in self.last_timings.items()}
+            for (i, _, _, ts), res in zip(buf, results, strict=True):
+                t0 = time.perf_counter()
+                poses = res.joints3d()
+                upd = tracker.update(poses, ts)
+                for k, person in enumerate(res.people):
+                    person.track_id = int(upd.track_ids[k])
+                    if smooth:
+                        person.joints3d_raw = person.joints3d
+                        person.joints3d = upd.poses[k]
+                res.index, res.timestamp = i, ts
+                res.timings = {**share, "tracking": time.perf_counter() - t0}
+                yield res
+            buf.clear()
+
+        for i, item in enumerate(frames):
+            if isinstance(item, Frame):
+                cam = item.camera
+                if camera is not None and _intrinsics(camera) != _intrinsics(cam):
+                    raise ShapeError(
+                        f"frame {i} has camera {cam.name!r} but track() was given "
+                        f"{camera.name!r}; pass camera=None to use each frame's own"
+                    )
+                depth = item.depth
+                ts = _timestamp(item.meta, i, fps)
+            else:
+                if camera is None:
+                    raise ConfigError(
+                        "track() got depth arrays without a camera; pass camera=Camera(...)"
+                    )
+                cam, depth, ts = camera, item, i / fps
+            if buf and (cam != buf[0][2] or len(buf) >= batch_size):
+                yield from flush()
+            buf.append((i, depth, cam, ts))
+        if buf:
+            yield from flush()
+
+
+def _intrinsics(cam: Camera) -> tuple[float, ...]:
+    return (cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height)
+
+
+def _timestamp(meta: dict, index: int, fps: float) -> float:
+    """A frame's time stamp, seconds: ``time_s``, else ``timestamp_ms`` / 1000, else index / fps."""
+    if meta.get("time_s") is not None:
+        return float(meta["time_s"])
+    if meta.get("timestamp_ms") is not None:
+        return float(meta["timestamp_ms"]) / 1000.0
+    return index / fps
 
 
 @dataclass
