@@ -12,6 +12,10 @@ Layouts recognised (first match wins):
   release's ``Depth/`` and ``Skeleton/``); files without their partner are
   skipped and listed;
 * a single depth file ``.npy`` / ``.mat`` / ``.png``;
+* a RealSense recording ``.db3`` (rosbag2/SQLite) or ``.bag`` (ROS 1), played
+  through :mod:`rposelib.datasets.realsense` (needs the ``realsense`` extra):
+  every frame is read, depth statistics come from at most ``--max-frames``
+  of them;
 * any other folder (or an ``.npz`` file): synthetic shards, read with
   :func:`rposelib.datasets.shards.load_frames`.
 
@@ -32,6 +36,7 @@ from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, get_camera
 from rposelib.datasets.files import DEPTH_SUFFIXES, read_depth_file
 from rposelib.datasets.itop import ITOP_SPLITS, ITOP_VIEWS, ITOPDataset, itop_paths
 from rposelib.datasets.panoptic import PanopticKinectSequence, open_depthdata, read_depth_frame
+from rposelib.datasets.realsense import RECORDING_SUFFIXES, RealSenseRecording, is_recording_path
 from rposelib.datasets.shards import load_frames
 from rposelib.datasets.utd import UTDDataset, is_utd_path, parse_utd_name
 from rposelib.errors import DataFormatError
@@ -220,6 +225,8 @@ def inspect_path(
             return _inspect_dat(p, max_frames)
         if p.suffix == ".npz":
             return _inspect_shards(p, max_frames)
+        if is_recording_path(p):
+            return _inspect_recording(p, max_frames)
         if p.suffix.lower() in DEPTH_SUFFIXES:
             f = read_depth_file(p, units=units, camera=camera)
             out = _frames_summary(
@@ -228,7 +235,8 @@ def inspect_path(
             out["report"] = f.meta["report"]
             return out
         raise DataFormatError(
-            f"{p}: unknown file type; expected ITOP .h5, depthdata.dat or one of {DEPTH_SUFFIXES}"
+            f"{p}: unknown file type; expected ITOP .h5, depthdata.dat, one of {DEPTH_SUFFIXES} "
+            f"or a RealSense recording {RECORDING_SUFFIXES}"
         )
     if (p / "kinect_shared_depth").is_dir():
         return _inspect_panoptic(p, nodes, max_frames)
@@ -240,6 +248,48 @@ def inspect_path(
         ds = UTDDataset.from_folder(p, strict=False, camera=_utd_camera(camera))
         return _inspect_utd(ds, str(p), max_frames)
     return _inspect_shards(p, max_frames)
+
+
+def _inspect_recording(p: Path, max_frames: int) -> dict:
+    """Play a RealSense recording through, keeping at most ``max_frames`` evenly spread depths."""
+    rec = RealSenseRecording(p)
+    keep = max(int(max_frames), 1)
+    wanted = set(_sample(rec.frame_count, keep).tolist()) if rec.frame_count else None
+    kept: list[tuple[int, np.ndarray]] = []
+    stride, n, first_ms, last_ms = 1, 0, None, None
+    for f in rec:
+        i = f.meta["index"]
+        first_ms = f.meta["timestamp_ms"] if first_ms is None else first_ms
+        last_ms = f.meta["timestamp_ms"]
+        n += 1
+        if wanted is not None:
+            if i in wanted:
+                kept.append((i, f.depth))
+        elif i % stride == 0:
+            kept.append((i, f.depth))
+            if len(kept) > 2 * keep:  # count unknown (.bag): thin out, doubling the stride
+                stride *= 2
+                kept = [(j, d) for j, d in kept if j % stride == 0]
+    depths = [d for _, d in kept]
+    if wanted is None and len(depths) > keep:
+        depths = [depths[int(i)] for i in _sample(len(depths), keep)]
+    out = {
+        "layout": f"RealSense recording, {rec.format}",
+        "source": str(p),
+        "frames": n,
+        "depth": _depth_stats(depths),
+        "camera": rec.camera.to_dict(),
+        "report": rec.report,
+        "recording": {
+            "fps": rec.fps,
+            "depth_scale": rec.depth_scale,
+            "streams": rec.streams,
+            "distortion": rec.distortion,
+            "timestamps_ms": (first_ms, last_ms),
+        },
+    }
+    out.update(_people_stats([], []))
+    return out
 
 
 def _inspect_shards(p: Path, max_frames: int) -> dict:
@@ -293,6 +343,20 @@ def format_summary(s: dict[str, Any]) -> str:
             f"camera:        {c['name']} {c['width']}x{c['height']} fx={c['fx']:.2f} "
             f"fy={c['fy']:.2f} cx={c['cx']:.2f} cy={c['cy']:.2f}"
         )
+    if "recording" in s:
+        r = s["recording"]
+        scale = f"{r['depth_scale']:.6g} m" if r["depth_scale"] else "unknown"
+        t0, t1 = r["timestamps_ms"]
+        span = f"{(t1 - t0) / 1000.0:.3f} s of timestamps" if t0 is not None else "no frames"
+        lines.append(
+            f"recording:     {r['fps']:g} fps nominal, {span}, depth units {scale}; "
+            f"streams {', '.join(r['streams'])}"
+        )
+        if any(r["distortion"]["coeffs"]):
+            lines.append(
+                f"distortion:    {r['distortion']['model']} {r['distortion']['coeffs']} "
+                "(ignored by the pinhole camera)"
+            )
     if "reprojection_error_px" in s:
         r = s["reprojection_error_px"]
         lines.append(
