@@ -106,6 +106,10 @@ def _keep_people(lp: LiftedPeople, keep: np.ndarray) -> LiftedPeople:
 #: Everything :class:`Pipeline` can run; ``"lifted"`` skips the regressor.
 PIPELINE_VARIANTS = ("rpose", "rpose_conf", "rpose_noprior", "creg", "lifted")
 STAGES = ("cnn", "grouping", "lifting", "regressor")
+#: Depth at or beyond this (metres) is no depth sensor's reading: millimetres passed as metres.
+MAX_DEPTH_M = 20.0
+#: A frame whose farthest reading is nearer than this (metres) is in the wrong units.
+MIN_MAX_DEPTH_M = 0.1
 
 
 def default_paths(setting: str = "itop", variant: str = "rpose") -> dict[str, Path]:
@@ -342,6 +346,14 @@ class Pipeline:
             raise ValueRangeError(
                 "depth contains NaN, inf or negative values; expected metres >= 0 "
                 "(0 = no reading); clean it with rposelib.frames.sanitize_depth"
+            )
+        hi = float(d.max()) if d.size else 0.0
+        if hi >= MAX_DEPTH_M or 0 < hi < MIN_MAX_DEPTH_M:
+            looks = "millimetres (divide by 1000)" if hi >= MAX_DEPTH_M else "the wrong units"
+            raise ValueRangeError(
+                f"depth reaches {hi:.4g} m, outside what a depth sensor measures (readings up to "
+                f"{MIN_MAX_DEPTH_M:g}..{MAX_DEPTH_M:g} m); it looks like {looks}: pass float32 "
+                "metres, or read files with rposelib.datasets.files.read_depth_file(units=...)"
             )
         return d.astype(np.float32, copy=False)
 

@@ -92,7 +92,7 @@ def test_8bit_png_is_not_depth(tmp_path):
 
 def test_shape_and_camera_errors(tmp_path):
     p = tmp_path / "odd.npy"
-    np.save(p, np.ones((10, 12), np.uint16))
+    np.save(p, np.full((10, 12), 1500, np.uint16))
     with pytest.raises(DataFormatError, match=r"shape \(10, 12\) and no camera"):
         read_depth_file(p)
     cam = Camera(10.0, 10.0, 6.0, 5.0, 12, 10, "tiny")

@@ -26,7 +26,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("rposelib.testing", "rposelib.pose2d"),
     ("rposelib.pose3d",),
     ("rposelib.pipeline",),
-    ("rposelib.viz", "rposelib.experiments"),
+    ("rposelib.viz", "rposelib.experiments", "rposelib.runner"),
     ("rposelib.benchmarks",),
     ("rposelib.cli",),
 ]

@@ -1,4 +1,4 @@
-"""Single depth files: ``.npy`` (uint16 mm or float metres), ``.mat`` (key ``depth``), 16-bit PNG.
+"""Single depth files: ``.npy``, ``.npz`` or ``.mat`` (key ``depth``), 16-bit PNG; units checked.
 
 Every reader here returns a :class:`rposelib.frames.Frame` (depth in float32
 metres, ``0`` = no reading, no people) and never guesses units silently:
@@ -10,6 +10,14 @@ metres, ``0`` = no reading, no people) and never guesses units silently:
   below :data:`AUTO_METRES_MAX` (20 m, beyond any indoor depth sensor) is
   metres; anything else raises :class:`~rposelib.errors.DataFormatError`
   asking for explicit units. The decision is written into ``frame.meta``.
+
+Whatever the units, the result must look like what a depth sensor measures:
+a frame whose readings all lie below :data:`MIN_PLAUSIBLE_MAX_M` (10 cm, nearer
+than any sensor's minimum range) was metres read as millimetres (or an integer
+array of metres), and float depth declared as metres with readings beyond
+:data:`AUTO_METRES_MAX` was millimetres; both raise
+:class:`~rposelib.errors.DataFormatError` naming the range seen and the units
+to pass. An empty frame (no reading at all) passes.
 
 Sources for the layouts:
 
@@ -33,6 +41,7 @@ all dataset readers in :mod:`rposelib.datasets` share.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,20 +55,26 @@ from rposelib.frames import Frame, sanitize_depth
 
 __all__ = [
     "AUTO_METRES_MAX",
+    "MIN_PLAUSIBLE_MAX_M",
+    "check_depth_range",
     "DEPTH_SUFFIXES",
     "new_report",
     "note_skip",
     "resolve_camera",
     "depth_to_metres",
     "read_depth_file",
+    "read_depth_frames",
+    "load_raw_depth",
 ]
 
 log = logging.getLogger(__name__)
 
 #: ``units="auto"`` treats a float array as metres only if its maximum is below this.
 AUTO_METRES_MAX = 20.0
+#: A frame whose largest reading is below this (metres) cannot come from a depth sensor.
+MIN_PLAUSIBLE_MAX_M = 0.1
 #: File suffixes :func:`read_depth_file` understands.
-DEPTH_SUFFIXES = (".npy", ".mat", ".png")
+DEPTH_SUFFIXES = (".npy", ".npz", ".mat", ".png")
 #: How many example ids a report keeps per skip reason.
 _MAX_EXAMPLES = 5
 
@@ -167,7 +182,39 @@ def depth_to_metres(
     out = arr.astype(np.float32)
     if units == "mm":
         out = out / np.float32(1000.0)
+    check_depth_range(out, units, where, float_input=is_float)
     return out.astype(np.float32, copy=False), units, how
+
+
+def check_depth_range(
+    depth_m: np.ndarray, units: str, where: str, float_input: bool = True
+) -> None:
+    """Raise when converted depth cannot be a depth sensor's (see the module docstring).
+
+    Args:
+        depth_m: depth already converted to metres (any shape; NaN/inf ignored).
+        units: the units it was read with (``"mm"`` or ``"m"``), for the message.
+        where: the file and key, for the message.
+        float_input: whether the raw numbers were floats (only then is a reading
+            beyond :data:`AUTO_METRES_MAX` a units error: integer millimetres reach
+            65.5 m by construction and some sensors write far readings).
+    """
+    finite = depth_m[np.isfinite(depth_m) & (depth_m > 0)]
+    if finite.size == 0:
+        return
+    lo, hi = float(finite.min()), float(finite.max())
+    seen = f"after reading it as {units!r} the depth spans {lo:.4g} to {hi:.4g} m"
+    if hi < MIN_PLAUSIBLE_MAX_M:
+        raise DataFormatError(
+            f"{where}: {seen}, nearer than any depth sensor measures (all readings < "
+            f"{MIN_PLAUSIBLE_MAX_M:g} m); the numbers look like metres: pass units='m' "
+            "(rpose run --units m)"
+        )
+    if float_input and units == "m" and hi >= AUTO_METRES_MAX:
+        raise DataFormatError(
+            f"{where}: {seen}, beyond any indoor depth sensor (>= {AUTO_METRES_MAX:g} m); "
+            "the numbers look like millimetres: pass units='mm' (rpose run --units mm)"
+        )
 
 
 # -- readers ----------------------------------------------------------------------------
@@ -203,52 +250,51 @@ def _load_png(path: Path) -> np.ndarray:
     return img
 
 
-def read_depth_file(
-    path: str | Path,
-    units: str = "auto",
-    camera: Camera | str | None = None,
-    key: str = "depth",
-) -> Frame:
-    """Read one depth image file into a :class:`Frame` (no people).
+def _load_npz(path: Path, key: str) -> np.ndarray:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if key not in z.files:
+                raise DataFormatError(f"{path}: missing key {key!r}; found keys {sorted(z.files)}")
+            return np.asarray(z[key])
+    except (ValueError, OSError, EOFError) as exc:
+        raise DataFormatError(f"{path}: not a readable .npz archive ({exc})") from exc
+
+
+def load_raw_depth(
+    path: str | Path, units: str = "auto", key: str = "depth"
+) -> tuple[np.ndarray, str]:
+    """The raw array of a depth file, before any conversion.
 
     Args:
-        path: ``.npy`` (uint16 mm or float m), ``.mat`` (MATLAB, array under
-            ``key``) or ``.png`` (16-bit, mm).
-        units: ``"mm"``, ``"m"`` or ``"auto"`` (integer -> mm, float with max
-            < 20 -> m, anything else is an error). A PNG is always millimetres.
-        camera: a Camera, a preset name, or ``None`` to use the preset with the
-            same image size (ITOP 320x240, Panoptic Kinect 512x424).
-        key: the variable name inside a ``.mat`` file (the Residual Pose
-            samples use ``depth``).
+        path: ``.npy``, ``.npz`` / ``.mat`` (array under ``key``) or 16-bit ``.png``.
+        units: the units asked for (a PNG refuses ``"m"``).
+        key: the array's name inside ``.npz`` / ``.mat``.
 
     Returns:
-        Frame with ``depth`` (H, W) float32 metres (0 = no reading) and
-        ``meta`` = {source, units, units_decision, camera_source, report}.
-
-    Raises:
-        DataFormatError: unknown suffix, unreadable file, missing key, not 2D,
-            ambiguous units, or a shape that matches no camera.
+        (the array, where it was in the file: ``"array"``, ``key`` or ``"image"``).
     """
     path = Path(path)
     if not path.is_file():
         raise DataFormatError(f"{path}: no such file")
     suffix = path.suffix.lower()
     if suffix == ".npy":
-        raw, where_key = _load_npy(path), "array"
-    elif suffix == ".mat":
-        raw, where_key = _load_mat(path, key), key
-    elif suffix == ".png":
-        raw, where_key = _load_png(path), "image"
+        return _load_npy(path), "array"
+    if suffix == ".npz":
+        return _load_npz(path, key), key
+    if suffix == ".mat":
+        return _load_mat(path, key), key
+    if suffix == ".png":
         if units == "m":
             raise DataFormatError(f"{path}: a 16-bit PNG holds millimetres; got units='m'")
-    else:
-        raise DataFormatError(
-            f"{path}: unknown depth file suffix {suffix!r}; expected one of {DEPTH_SUFFIXES}"
-        )
-    if raw.ndim != 2:
-        raise DataFormatError(
-            f"{path} [{where_key}]: has {describe_array(raw)}, expected a 2D (H, W) depth image"
-        )
+        return _load_png(path), "image"
+    raise DataFormatError(
+        f"{path}: unknown depth file suffix {suffix!r}; expected one of {DEPTH_SUFFIXES}"
+    )
+
+
+def _frame(
+    path: Path, raw: np.ndarray, where_key: str, units: str, camera: Camera | str | None
+) -> Frame:
     depth, used, how = depth_to_metres(raw, units, path, where_key)
     given = camera is not None
     cam = resolve_camera(camera, depth.shape, path)
@@ -266,3 +312,67 @@ def read_depth_file(
         "report": report,
     }
     return Frame(depth=depth, camera=cam, people=[], meta=meta)
+
+
+def read_depth_file(
+    path: str | Path,
+    units: str = "auto",
+    camera: Camera | str | None = None,
+    key: str = "depth",
+) -> Frame:
+    """Read one depth image file into a :class:`Frame` (no people).
+
+    Args:
+        path: ``.npy`` (uint16 mm or float m), ``.npz`` / ``.mat`` (array under
+            ``key``) or ``.png`` (16-bit, mm).
+        units: ``"mm"``, ``"m"`` or ``"auto"`` (integer -> mm, float with max
+            < 20 -> m, anything else is an error). A PNG is always millimetres.
+        camera: a Camera, a preset name, or ``None`` to use the preset with the
+            same image size (ITOP 320x240, Panoptic Kinect 512x424).
+        key: the variable name inside a ``.npz`` or ``.mat`` file (the Residual
+            Pose samples use ``depth``).
+
+    Returns:
+        Frame with ``depth`` (H, W) float32 metres (0 = no reading) and
+        ``meta`` = {source, units, units_decision, camera_source, report}.
+
+    Raises:
+        DataFormatError: unknown suffix, unreadable file, missing key, not 2D,
+            ambiguous or implausible units, or a shape that matches no camera.
+    """
+    path = Path(path)
+    raw, where_key = load_raw_depth(path, units, key)
+    if raw.ndim != 2:
+        raise DataFormatError(
+            f"{path} [{where_key}]: has {describe_array(raw)}, expected a 2D (H, W) depth image"
+        )
+    return _frame(path, raw, where_key, units, camera)
+
+
+def read_depth_frames(
+    path: str | Path,
+    units: str = "auto",
+    camera: Camera | str | None = None,
+    key: str = "depth",
+) -> Iterator[Frame]:
+    """The frames of a depth file that holds one image (H, W) or a stack (T, H, W).
+
+    Same arguments as :func:`read_depth_file`; each frame's ``meta["index"]`` is
+    its position in the stack. Units are decided on the whole stack, so every
+    frame is read the same way.
+    """
+    path = Path(path)
+    raw, where_key = load_raw_depth(path, units, key)
+    if raw.ndim == 2:
+        yield _frame(path, raw, where_key, units, camera)
+        return
+    if raw.ndim != 3 or raw.shape[0] == 0:
+        raise DataFormatError(
+            f"{path} [{where_key}]: has {describe_array(raw)}, expected a depth image (H, W) "
+            "or a non-empty stack of them (T, H, W)"
+        )
+    _, used, _ = depth_to_metres(raw, units, path, where_key)
+    for t in range(raw.shape[0]):
+        f = _frame(path, raw[t], f"{where_key}[{t}]", used, camera)
+        f.meta["index"] = t
+        yield f
