@@ -25,6 +25,7 @@ from rposelib.benchmarks import (
     realism,
     regressor,
     synth,
+    tracking,
 )
 from rposelib.errors import ConfigError
 
@@ -42,6 +43,7 @@ BENCHMARKS: dict[str, ModuleType] = {
     "realism": realism,
     "regressor": regressor,
     "synth": synth,
+    "tracking": tracking,
 }
 
 __all__ = ["BENCHMARKS", "load_benchmark", "run_benchmark"]

@@ -22,6 +22,7 @@ from rposelib.cli import (
     prior,
     publish2d,
     reproduce,
+    run,
     ship_regressors,
     train2d,
     train3d,
@@ -30,6 +31,7 @@ from rposelib.errors import RposeError
 
 #: Sub-command modules, in the order ``rpose --help`` lists them.
 COMMANDS = (
+    run,
     generate,
     inspect,
     train2d,

@@ -56,7 +56,7 @@ class OneEuroParams:
     """
 
     min_cutoff_hz: float = 1.0
-    beta: float = 4.0
+    beta: float = 1.0
     d_cutoff_hz: float = 1.0
 
     def __post_init__(self) -> None:
