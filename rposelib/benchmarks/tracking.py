@@ -147,11 +147,12 @@ def run(quick: bool = False, frames: int | None = None, seeds: Sequence[int] | N
     Args:
         quick: shorter sequences and one seed.
         frames: frames per sequence (default 300, quick 45).
-        seeds: sequence seeds (default (1, 2), quick (1,)).
+        seeds: sequence seeds (default (3, 4), quick (3,)); the tracker's defaults
+            were chosen on seeds 1 and 2.
     """
     torch.set_num_threads(1)
     n = frames or (45 if quick else 300)
-    seeds = tuple(seeds or ((1,) if quick else (1, 2)))
+    seeds = tuple(seeds or ((3,) if quick else (3, 4)))
     smooth = TrackerConfig()
     raw = TrackerConfig(smoothing=None)
     lines = [

@@ -4,11 +4,14 @@ The pipeline finds people in each frame independently. A :class:`Tracker` links
 them into *tracks*, one per person, frame after frame:
 
 1. **Predict.** Each live track moves its last pose forward with its velocity
-   (constant velocity, damped after a miss), so a person who walks keeps
-   matching the track they left one frame earlier.
+   (the low-passed velocity of its mean joint: constant velocity, damped after
+   a miss), so a person who walks keeps matching the track they left.
 2. **Assign.** The cost of a (track, detection) pair is the mean 3D distance of
    the 15 joints between the prediction and the detection; the Hungarian method
-   picks the cheapest one-to-one assignment. A pair whose cost is above the
+   picks the cheapest one-to-one assignment, first among the tracks matched in
+   the previous frame, then among those unseen for one frame, and so on (a
+   matching cascade: a track coasting through a miss never takes the detection
+   of a track seen just now). A pair whose cost is above the
    *gate* never matches. The gate grows with the time since the track was last
    seen (``gate_m + max_speed_mps * elapsed``), since a person unseen for a
    while may have walked further.
@@ -27,9 +30,11 @@ joint moves faster the cut-off rises by ``beta`` Hz per m/s, which keeps the
 lag small. With sampling interval ``dt`` a low-pass step with cut-off ``f``
 is ``x̂ = x̂_prev + a (x - x̂_prev)`` with ``a = 1 / (1 + 1 / (2π f dt))``; the
 speed that sets ``f`` is the joint's 3D speed, itself low-passed at
-``d_cutoff_hz``. Each track keeps one filter state per joint. The defaults were
-chosen on synthetic sequences with ``rpose bench tracking`` (which prints the
-jitter and MPJPE with and without the filter).
+``d_cutoff_hz``. Each track keeps one filter state per joint. The defaults
+(gate, min_hits, max_misses, One-Euro cut-off and beta) were chosen on synthetic
+sequences of seeds 1 and 2 (4-person Panoptic-like and ITOP-like, 300 frames
+each); ``rpose bench tracking`` measures them on other seeds and prints the
+identity switches, jitter and MPJPE with and without the filter.
 """
 
 from __future__ import annotations
@@ -129,7 +134,7 @@ class TrackerConfig:
         smoothing: One-Euro parameters, or None for no smoothing.
     """
 
-    gate_m: float = 0.35
+    gate_m: float = 0.45
     max_speed_mps: float = 2.0
     min_hits: int = 3
     max_misses: int = 15
@@ -157,7 +162,7 @@ class TrackerConfig:
 class _Track:
     key: int  # internal, unique for every track ever made
     pose: np.ndarray  # (J, 3) last matched pose (raw)
-    velocity: np.ndarray  # (J, 3) m/s
+    velocity: np.ndarray  # (3,) m/s, the low-passed velocity of the mean joint
     last_time: float
     hits: int = 1
     misses: int = 0
@@ -255,10 +260,21 @@ class Tracker:
             elapsed = np.array([now - t.last_time for t in self._tracks])
             extra = np.maximum(elapsed - _frame_dt(now, prev_time), 0.0)
             gate = cfg.gate_m + cfg.max_speed_mps * extra
-            big = 1e6
-            rows, cols = linear_sum_assignment(np.where(cost <= gate[:, None], cost, big))
-            ok = cost[rows, cols] <= gate[rows]
-            matched_track[cols[ok]] = rows[ok]
+            allowed = cost <= gate[:, None]
+            # matching cascade: tracks seen most recently choose first, so a track
+            # coasting through a miss never takes the detection of one seen just now
+            free = np.ones(n_d, bool)
+            misses = np.array([t.misses for t in self._tracks])
+            for level in np.unique(misses):
+                rows_l = np.flatnonzero(misses == level)
+                cols_l = np.flatnonzero(free)
+                if not len(cols_l):
+                    break
+                sub = np.where(allowed[np.ix_(rows_l, cols_l)], cost[np.ix_(rows_l, cols_l)], _BIG)
+                r, c = linear_sum_assignment(sub)
+                ok = sub[r, c] < _BIG
+                matched_track[cols_l[c[ok]]] = rows_l[r[ok]]
+                free[cols_l[c[ok]]] = False
 
         new_ids: list[int] = []
         ended: list[int] = []
@@ -280,7 +296,10 @@ class Tracker:
             if k >= 0:
                 t = self._tracks[k]
                 dt = now - t.last_time
-                t.velocity = (p[d] - t.pose) / dt
+                # the whole body's velocity, low-passed: per-joint differences of
+                # jittery poses would throw the prediction off after a miss
+                step = (p[d] - t.pose).mean(axis=0) / dt
+                t.velocity = t.velocity + _VELOCITY_SMOOTHING * (step - t.velocity)
                 t.pose = p[d].copy()
                 t.last_time = now
                 t.hits += 1
@@ -289,7 +308,7 @@ class Tracker:
                 t = _Track(
                     key=self._next_key,
                     pose=p[d].copy(),
-                    velocity=np.zeros((NUM_JOINTS, 3)),
+                    velocity=np.zeros(3),
                     last_time=now,
                     filt=OneEuroFilter(cfg.smoothing) if cfg.smoothing is not None else None,
                 )
@@ -304,6 +323,10 @@ class Tracker:
             keep.append(t)
         self._tracks = keep
         return TrackUpdate(out_ids, out_poses, new_ids, ended)
+
+
+_BIG = 1e6  # the cost of a pair outside the gate
+_VELOCITY_SMOOTHING = 0.3  # weight of the newest step in the track's velocity
 
 
 def _frame_dt(now: float, prev: float | None) -> float:
