@@ -16,11 +16,13 @@ def register(subparsers: Any) -> None:
     """Add ``rpose inspect`` to the CLI."""
     p = subparsers.add_parser(
         "inspect",
-        help="summarise a dataset (ITOP, CMU Panoptic Kinect, UTD-MHAD, depth file, shards)",
+        help="summarise a dataset (ITOP, CMU Panoptic Kinect, UTD-MHAD, depth file, RealSense "
+        "recording, shards)",
         description=(
             "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
             "Panoptic sequence folder, a UTD-MHAD folder or aA_sS_tT_{depth,skeleton}.mat "
-            "file, a depth file (.npy/.mat/.png/depthdata.dat) or a synthetic shard folder."
+            "file, a depth file (.npy/.npz/.mat/.png/depthdata.dat), a RealSense recording "
+            "(.db3/.bag) or a synthetic shard folder."
         ),
     )
     p.add_argument("path", help="file or folder")
