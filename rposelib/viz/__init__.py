@@ -1,9 +1,12 @@
 """Pictures of depth frames and poses: 2D overlays, interactive 3D views, HTML export.
 
 * :mod:`rposelib.viz.overlay` — matplotlib: colour-mapped depth, skeletons of
-  several people, confidence maps and PAFs.
+  several people, confidence maps and PAFs; the track palette; a fast OpenCV
+  overlay for video frames.
 * :mod:`rposelib.viz.viewer3d` — plotly: point cloud, GT / predicted skeletons
   with per-joint error colouring and hover text, lifted points, camera frustum.
+* :mod:`rposelib.viz.sequence` — plotly: a depth sequence with tracked people,
+  animated with a time slider.
 * :mod:`rposelib.viz.browse` — worst cases, slider / dropdown browsers,
   variants side by side.
 * :mod:`rposelib.viz.export` — self-contained HTML (plotly.js embedded).
@@ -34,11 +37,15 @@ from rposelib.viz.overlay import (
     colourize_depth,
     draw_skeleton_2d,
     heatmap_overlay,
+    overlay_image,
     plot_frame_2d,
     plot_frames_grid,
     plot_heatmaps,
     plot_pafs,
+    track_colour,
+    track_colour_bgr,
 )
+from rposelib.viz.sequence import sequence_figure
 from rposelib.viz.sources import load_test_frames, pipeline_predictions
 from rposelib.viz.viewer3d import (
     depth_point_cloud,
@@ -66,6 +73,7 @@ __all__ = [
     "frustum_trace",
     "heatmap_overlay",
     "load_test_frames",
+    "overlay_image",
     "match_to_gt",
     "pipeline_predictions",
     "take_matched",
@@ -78,6 +86,9 @@ __all__ = [
     "plot_frames_grid",
     "plot_heatmaps",
     "plot_pafs",
+    "sequence_figure",
     "skeleton_traces",
+    "track_colour",
+    "track_colour_bgr",
     "worst_cases",
 ]

@@ -10,10 +10,16 @@ Network maps live on a grid ``stride`` times coarser than the frame; cell
 convention of :mod:`rposelib.pose2d.targets`), which is exactly how
 ``cv2.resize`` aligns pixel centres, so maps are resized to the frame with it.
 PAFs have two channels per limb, ``2 l`` (x) and ``2 l + 1`` (y).
+
+People tracked over time are coloured by their track id with
+:func:`track_colour` (CSS, for plotly) / :func:`track_colour_bgr` (OpenCV), one
+deterministic palette shared by the 3D viewer, the sequence browser and
+:func:`overlay_image`, the fast OpenCV drawing meant for video frames.
 """
 
 from __future__ import annotations
 
+import colorsys
 from collections.abc import Sequence
 
 import cv2
@@ -23,7 +29,7 @@ from matplotlib.collections import LineCollection
 
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
-from rposelib.skeleton import JOINT_NAMES, LIMB_ARRAY, LIMB_NAMES, NUM_JOINTS, NUM_LIMBS
+from rposelib.skeleton import HEAD, JOINT_NAMES, LIMB_ARRAY, LIMB_NAMES, NUM_JOINTS, NUM_LIMBS
 from rposelib.skeleton import PERSON_COLOURS as _PERSON_COLOURS
 
 __all__ = [
@@ -38,6 +44,13 @@ __all__ = [
     "heatmap_overlay",
     "plot_heatmaps",
     "plot_pafs",
+    "track_rgb",
+    "track_colour",
+    "track_colour_bgr",
+    "track_id_array",
+    "person_colour_bgr",
+    "depth_to_bgr",
+    "overlay_image",
 ]
 
 
@@ -514,3 +527,299 @@ def plot_pafs(
         ax.set_ylim(h - 0.5, -0.5)
     ax.set_axis_off()
     return ax
+
+
+# -- colours of tracked people -----------------------------------------------------------
+
+#: Step of the hue between consecutive track ids (the golden ratio's fractional part):
+#: neighbouring ids are 137.5 degrees apart and any few ids spread over the colour wheel.
+_GOLDEN = 0.6180339887498949
+
+#: RGB in [0, 1] of people without a track (negative track id).
+UNTRACKED_RGB: tuple[float, float, float] = (0.55, 0.55, 0.55)
+
+
+def _track_id(track_id: object) -> int:
+    try:
+        t = int(track_id)  # type: ignore[call-overload]
+        exact = t == track_id
+    except (TypeError, ValueError, OverflowError):
+        exact = False
+    if not exact:
+        raise ValueRangeError(f"track id must be an integer, got {track_id!r}")
+    return t
+
+
+def track_rgb(track_id: int) -> tuple[float, float, float]:
+    """Colour of a track id, RGB in [0, 1] (deterministic, the same in every frame and figure).
+
+    The hue advances by the golden ratio per id, so neighbouring ids get clearly
+    different hues (137.5 degrees apart; ids up to 7 apart at least 30 degrees);
+    the brightness alternates between odd and even ids and the saturation cycles
+    over 3 levels every second id, which separates the pairs of ids whose hues
+    come close (5, 8, 13, 21 or 34 apart). Negative ids (no track) are grey,
+    :data:`UNTRACKED_RGB`.
+
+    Args:
+        track_id: the track id (an integer; ``-1`` = untracked).
+
+    Returns:
+        ``(r, g, b)`` floats in [0, 1].
+    """
+    t = _track_id(track_id)
+    if t < 0:
+        return UNTRACKED_RGB
+    hue = (0.58 + t * _GOLDEN) % 1.0
+    sat = (0.9, 0.6, 0.4)[(t // 2) % 3]
+    val = (1.0, 0.8)[t % 2]
+    r, g, b = colorsys.hsv_to_rgb(hue, sat, val)
+    return (r, g, b)
+
+
+def track_colour(track_id: int, alpha: float = 1.0) -> str:
+    """CSS colour ``"rgba(r,g,b,a)"`` of a track id (plotly), see :func:`track_rgb`."""
+    r, g, b = (int(round(c * 255)) for c in track_rgb(track_id))
+    return f"rgba({r},{g},{b},{alpha})"
+
+
+def track_colour_bgr(track_id: int) -> tuple[int, int, int]:
+    """OpenCV colour ``(b, g, r)`` in 0..255 of a track id, see :func:`track_rgb`."""
+    r, g, b = (int(round(c * 255)) for c in track_rgb(track_id))
+    return (b, g, r)
+
+
+def person_colour_bgr(index: int) -> tuple[int, int, int]:
+    """OpenCV colour ``(b, g, r)`` of person ``index`` (untracked people, by row index).
+
+    The colours of :data:`rposelib.skeleton.PERSON_COLOURS`, as in :func:`plot_frame_2d`.
+    """
+    r, g, b = (_PERSON_COLOURS[index % len(_PERSON_COLOURS)] * 255).round().astype(int)
+    return (int(b), int(g), int(r))
+
+
+# -- fast OpenCV overlay (video frames) -------------------------------------------------
+
+#: Fixed-point bits of the sub-pixel coordinates handed to OpenCV's drawing functions.
+_SHIFT = 4
+_LUTS: dict[int, np.ndarray] = {}
+
+
+def _colour_lut(colormap: int) -> np.ndarray:
+    """(256, 1, 3) uint8 BGR table of an OpenCV colour map whose entry 0 is black (no reading)."""
+    lut = _LUTS.get(colormap)
+    if lut is None:
+        lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8).reshape(256, 1), colormap)
+        lut[0] = 0
+        _LUTS[colormap] = lut
+    return lut
+
+
+def depth_to_bgr(
+    depth: np.ndarray,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    colormap: int = cv2.COLORMAP_VIRIDIS,
+) -> np.ndarray:
+    """Colour-map a depth frame with OpenCV (fast; for video frames).
+
+    Args:
+        depth: (H, W) float32 metres, 0 = no reading (NaN, inf and negative
+            values are drawn as no reading, black).
+        vmin, vmax: depth range of the colour map, metres (default: 1st and 99th
+            percentile of the valid readings of every 4th row and column; pass
+            fixed values for a video, so the colours do not flicker).
+        colormap: an OpenCV colour map (``cv2.COLORMAP_*``).
+
+    Returns:
+        (H, W, 3) uint8 BGR; pixels without a reading are black.
+    """
+    d = _depth(depth)
+    if vmin is None or vmax is None:
+        sub = d[::4, ::4]
+        vals = sub[(sub > 0) & np.isfinite(sub)]
+        lo, hi = np.percentile(vals, [1, 99]) if vals.size else (0.0, 1.0)
+        vmin = float(lo) if vmin is None else vmin
+        vmax = float(hi) if vmax is None else vmax
+    if not vmax > vmin:
+        vmax = vmin + 1e-3
+    # valid readings -> 1..255, no reading -> 0 (the LUT's black entry)
+    t = (d - np.float32(vmin)) * np.float32(254.0 / (vmax - vmin)) + np.float32(1.0)
+    np.clip(t, 1.0, 255.0, out=t)
+    u8 = cv2.convertScaleAbs(t)  # rounds; NaN becomes 0
+    with np.errstate(invalid="ignore"):
+        np.multiply(u8, d > 0, out=u8)
+    return cv2.applyColorMap(u8, _colour_lut(colormap))
+
+
+def _overlay_inputs(
+    joints2d: np.ndarray, track_ids: np.ndarray | None, scores: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    j = np.asarray(joints2d, dtype=np.float64)
+    if j.ndim == 2 and j.shape[0] == 0:
+        j = j.reshape(0, NUM_JOINTS, 2)
+    if j.ndim != 3 or j.shape[1] != NUM_JOINTS or j.shape[2] not in (2, 3):
+        raise ShapeError(
+            f"joints2d has {describe_array(np.asarray(joints2d))}, expected "
+            f"(P, {NUM_JOINTS}, 2) pixels u, v (or (P, {NUM_JOINTS}, 3) with a score column)"
+        )
+    p = len(j)
+    if scores is None and j.shape[2] == 3:
+        scores = j[:, :, 2]
+    if scores is not None:
+        sc = np.asarray(scores)
+        if sc.shape != (p, NUM_JOINTS):
+            raise ShapeError(
+                f"scores has {describe_array(sc)}, expected ({p}, {NUM_JOINTS}) in [0, 1] "
+                "(one per joint of each person in joints2d)"
+            )
+        scores = sc.astype(np.float32, copy=False)
+    ids = None
+    if track_ids is not None:
+        ids = track_id_array(track_ids, p)
+    return j[:, :, :2], ids, scores
+
+
+def track_id_array(track_ids: object, p: int, name: str = "track_ids") -> np.ndarray:
+    """Check and convert track ids.
+
+    Args:
+        track_ids: array-like of P integers (an empty list is fine for P = 0).
+        p: the number of people they belong to.
+        name: the argument's name, for the error message.
+
+    Returns:
+        (P,) int64.
+
+    Raises:
+        ShapeError: not P integers (the message names ``name`` and the shape).
+    """
+    a = np.asarray(track_ids)
+    if a.shape != (p,) or not (
+        np.issubdtype(a.dtype, np.integer) or (a.size == 0 and a.dtype.kind in "fb")
+    ):
+        raise ShapeError(
+            f"{name} has {describe_array(a)}, expected ({p},) integers (one track id per person)"
+        )
+    return a.astype(np.int64)
+
+
+def overlay_image(
+    depth: np.ndarray,
+    joints2d: np.ndarray,
+    track_ids: np.ndarray | Sequence[int] | None = None,
+    scores: np.ndarray | None = None,
+    *,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    text: str | None = None,
+    colormap: int = cv2.COLORMAP_BONE,
+    labels: bool = True,
+) -> np.ndarray:
+    """The depth frame with every person's skeleton, drawn by OpenCV (for videos).
+
+    Fast enough to run per frame while writing a video with ``cv2.VideoWriter``
+    (well under 2 ms for 320x240, see ``tests/test_viz_tracks.py``). Bones are
+    drawn anti-aliased with sub-pixel precision and a dark outline; a person is
+    coloured by track id (:func:`track_colour_bgr`, the palette of the 3D views)
+    or, without ``track_ids``, by row (:func:`person_colour_bgr`). A joint with
+    score 0 (not detected; e.g. filled in by the limb prior) is drawn hollow and
+    its bones thin. NaN joints are left out; joints outside the image are not
+    drawn and their bones are cut at the border. The track id is written beside
+    the head (or the highest joint on the image).
+
+    Args:
+        depth: (H, W) float32 metres, 0 = no reading.
+        joints2d: (P, J, 2) pixels ``u, v`` of the full frame (or (P, J, 3),
+            whose third column is the score when ``scores`` is None); P may be 0.
+        track_ids: (P,) integer track ids, or None (colour by row).
+        scores: (P, J) float32 in [0, 1], 0 = not detected, or None (all detected).
+        vmin, vmax: depth range of the colour map, metres (see :func:`depth_to_bgr`;
+            fix both for a video).
+        text: one line written at the top left (e.g. ``"frame 12  30.0 fps"``), or None.
+        colormap: OpenCV colour map of the depth (``cv2.COLORMAP_*``; the default,
+            bone, near dark and far light, lets the coloured skeletons stand out).
+        labels: write the track ids (or row indices) beside the heads.
+
+    Returns:
+        (H, W, 3) uint8 BGR image (a new array).
+
+    Raises:
+        ShapeError: ``depth`` is not (H, W), or ``joints2d``, ``track_ids`` or
+            ``scores`` do not have the shapes above.
+    """
+    img = depth_to_bgr(depth, vmin, vmax, colormap)
+    j, ids, sc = _overlay_inputs(joints2d, track_ids, scores)
+    h, w = img.shape[:2]
+    n_people = len(j)
+    if not n_people and not text:
+        return img
+    s = max(w, h) / 320.0  # drawing scale: 1 at ITOP's 320x240
+    thick = max(1, int(round(2 * s)))
+    thin = max(1, thick // 2)
+    dot = max(3, int(round(5 * s)))  # joint diameter, px
+    font = 0.45 * s
+    one = 1 << _SHIFT
+    black = (0, 0, 0)
+    finite = np.all(np.isfinite(j), axis=-1)  # (P, J)
+    detected = finite if sc is None else finite & (sc > 0)  # NaN score: not detected
+    on_image = finite & inside_image(j, (h, w))
+    # bones of everyone, clipped to the image in one go: (S, 2, 2) fixed-point pixels
+    a, b = LIMB_ARRAY[:, 0], LIMB_ARRAY[:, 1]
+    drawn = (finite[:, a] & finite[:, b]).ravel()  # (P * L,)
+    seg = np.stack([j[:, a], j[:, b]], axis=2).reshape(-1, 2, 2)[drawn]
+    flat = np.flatnonzero(drawn)
+    out = ~(on_image[:, a] & on_image[:, b]).ravel()[flat]  # bones that leave the image
+    if out.any():  # cut them at the border (which also keeps the fixed point in int32)
+        cut, keep = clip_segments(seg[out], (h, w))
+        seg = np.concatenate([seg[~out], cut])
+        flat = np.concatenate([flat[~out], flat[out][keep]])
+    bone_person = flat // len(LIMB_ARRAY)
+    bone_strong = (detected[:, a] & detected[:, b]).ravel()[flat]
+    bones = np.round(seg * one).astype(np.int32)
+    # joints as zero-length polylines (round dots: one OpenCV call per colour, not per joint)
+    uv = np.round(np.where(on_image[..., None], j, 0.0) * one).astype(np.int32)  # (P, J, 2)
+    dots = np.repeat(uv[:, :, None], 2, axis=2)  # (P, J, 2, 2)
+    filled = on_image & detected
+    hollow = on_image & ~detected
+
+    def lines(sel: np.ndarray, colour, t: int, line_type: int = cv2.LINE_AA) -> None:
+        if len(sel):
+            cv2.polylines(img, list(sel), False, colour, t, line_type, _SHIFT)
+
+    # dark outlines under everyone (not anti-aliased: the coloured strokes cover their edges)
+    lines(bones[~bone_strong], black, thin + 2, cv2.LINE_8)
+    lines(bones[bone_strong], black, thick + 2, cv2.LINE_8)
+    lines(dots[filled], black, dot + 2, cv2.LINE_8)
+    for i in range(n_people):  # people: a few OpenCV calls each
+        colour = track_colour_bgr(int(ids[i])) if ids is not None else person_colour_bgr(i)
+        mine = bone_person == i
+        lines(bones[mine & ~bone_strong], colour, thin)
+        lines(bones[mine & bone_strong], colour, thick)
+        lines(dots[i][filled[i]], colour, dot, cv2.LINE_8)  # (anti-aliased dots cost 3x)
+        for k in np.flatnonzero(hollow[i]):  # rare: joints not detected
+            c = (int(uv[i, k, 0]), int(uv[i, k, 1]))
+            cv2.circle(img, c, (dot // 2) * one, colour, 1, cv2.LINE_AA, _SHIFT)
+        if labels and on_image[i].any():
+            top = np.where(on_image[i], j[i, :, 1], np.inf)
+            k = HEAD if on_image[i, HEAD] else int(np.argmin(top))
+            label = str(int(ids[i])) if ids is not None else str(i)
+            (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, font, 1)
+            x = int(min(max(j[i, k, 0] + dot, 0), max(w - tw - 1, 0)))
+            y = int(min(max(j[i, k, 1] - dot, th + 1), h - 2))
+            _text(img, label, (x, y), font, colour)
+    if text:  # white on a dark box at the top left
+        (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, font, 1)
+        pad = max(2, int(round(2 * s)))
+        cv2.rectangle(img, (0, 0), (tw + 2 * pad, th + base + 2 * pad), black, -1)
+        cv2.putText(
+            img, text, (pad, pad + th), cv2.FONT_HERSHEY_SIMPLEX, font, (255, 255, 255), 1,
+            cv2.LINE_AA,
+        )  # fmt: skip
+    return img
+
+
+def _text(img: np.ndarray, s: str, org: tuple[int, int], scale: float, colour) -> None:
+    """Text with a thin dark outline, readable on any depth colour."""
+    f = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, s, org, f, scale, (0, 0, 0), 2, cv2.LINE_AA)
+    cv2.putText(img, s, org, f, scale, colour, 1, cv2.LINE_AA)

@@ -17,6 +17,15 @@ predicted people matched to no one ``"false det bones q0"``, ``"false det joints
 A person with no prediction at all (missed) gets no prediction traces, so the
 legend lists only what is drawn; the title says how many people were not found.
 
+A frame without ground truth (a user's own depth frame), or a call with
+``track_ids``, draws the predictions as the people of the frame instead
+("free" predictions, not aligned with ``frame.people``): row ``r`` is named
+``"track <id>"`` (joints, in the legend) and ``"track <id> bones"``, coloured by
+:func:`rposelib.viz.overlay.track_colour` (the same track has the same colour in
+every frame and figure), or, without track ids, ``"<label> <r>"`` /
+``"<label> <r> bones"`` in the person colours. Hover text gives the joint's
+name, its 2D score and whether the limb prior recovered it (hollow markers).
+
 Open3D is imported lazily (:func:`depth_point_cloud`), after
 ``OPEN3D_DISABLE_WEB_VISUALIZER`` is set (unless the user set it), so that
 importing it inside a Jupyter kernel does not start its WebRTC visualiser and
@@ -35,9 +44,12 @@ from rposelib.camera import Camera
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
 from rposelib.skeleton import JOINT_NAMES, LIMB_ARRAY, NUM_JOINTS, PERSON_COLOURS
+from rposelib.viz.overlay import track_colour, track_id_array
 
 __all__ = [
     "ERROR_COLORSCALE",
+    "as_poses",
+    "bone_polyline",
     "depth_point_cloud",
     "per_joint_errors_cm",
     "skeleton_traces",
@@ -49,6 +61,9 @@ __all__ = [
     "joints_box",
     "figure_nbytes",
     "person_colour",
+    "track_colour",
+    "joint_scores",
+    "joint_flags",
 ]
 
 #: Green (small error) -> yellow -> red (large error) for per-joint errors in cm.
@@ -73,8 +88,12 @@ def person_colour(index: int, alpha: float = 1.0) -> str:
     return f"rgba({r},{g},{b},{alpha})"
 
 
-def _poses(a: np.ndarray, name: str) -> np.ndarray:
-    """(P, J, 3) float32 from (J, 3) or (P, J, 3); NaN allowed (missing joints)."""
+def as_poses(a: np.ndarray, name: str) -> np.ndarray:
+    """(P, J, 3) float32 from (J, 3) or (P, J, 3); NaN allowed (missing joints).
+
+    Raises:
+        ShapeError: any other shape (the message names the argument ``name``).
+    """
     arr = np.asarray(a, dtype=np.float32)
     if arr.ndim == 2:
         arr = arr[None]
@@ -84,6 +103,10 @@ def _poses(a: np.ndarray, name: str) -> np.ndarray:
             f"expected (P, {NUM_JOINTS}, 3) or ({NUM_JOINTS}, 3) metres"
         )
     return arr
+
+
+#: The former private name of :func:`as_poses` (``rposelib.viz.browse`` imports it).
+_poses = as_poses
 
 
 def depth_point_cloud(
@@ -139,29 +162,67 @@ def per_joint_errors_cm(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     Returns:
         (P, J) float32 centimetres (NaN where ``pred`` is missing).
     """
-    p, g = _poses(pred, "pred"), _poses(gt, "gt")
+    p, g = as_poses(pred, "pred"), as_poses(gt, "gt")
     if p.shape != g.shape:
         raise ShapeError(f"pred has shape {p.shape} but gt has {g.shape}; expected equal shapes")
     return (np.linalg.norm(p - g, axis=-1) * 100.0).astype(np.float32)
 
 
-def _bone_polyline(joints: np.ndarray) -> np.ndarray:
-    """(3 * L, 3) float32: parent, child, NaN gap for every limb (one polyline)."""
+def bone_polyline(joints: np.ndarray) -> np.ndarray:
+    """One polyline of a skeleton's bones, for a plotly lines trace.
+
+    Args:
+        joints: (J, 3) metres.
+
+    Returns:
+        (3 * L, 3) float32: parent, child and a NaN gap for every limb.
+    """
     segs = np.full((len(LIMB_ARRAY), 3, 3), np.nan, dtype=np.float32)
     segs[:, 0] = joints[LIMB_ARRAY[:, 0]]
     segs[:, 1] = joints[LIMB_ARRAY[:, 1]]
     return segs.reshape(-1, 3)
 
 
+def joint_scores(scores: object, p: int, name: str = "scores") -> np.ndarray:
+    """Check per-joint scores: (P, J) float32 in [0, 1] (0 = not detected), or ShapeError."""
+    a = np.asarray(scores)
+    if a.shape != (p, NUM_JOINTS) or a.dtype.kind not in "fiub":
+        raise ShapeError(
+            f"{name} has {describe_array(a)}, expected ({p}, {NUM_JOINTS}) scores in [0, 1] "
+            "(one per joint of each predicted person)"
+        )
+    return a.astype(np.float32)
+
+
+def joint_flags(flags: object, p: int, name: str = "recovered") -> np.ndarray:
+    """Check per-joint flags: (P, J) bool, or ShapeError."""
+    a = np.asarray(flags)
+    if a.shape != (p, NUM_JOINTS) or a.dtype.kind not in "biu":
+        raise ShapeError(
+            f"{name} has {describe_array(a)}, expected ({p}, {NUM_JOINTS}) bool "
+            "(one per joint of each predicted person)"
+        )
+    return a.astype(bool)
+
+
 def _hover_texts(
-    label: str, person: int, errors_cm: np.ndarray | None, valid: np.ndarray
+    header: str,
+    errors_cm: np.ndarray | None,
+    valid: np.ndarray,
+    scores: np.ndarray | None = None,
+    recovered: np.ndarray | None = None,
 ) -> list[str]:
     out = []
     for j, name in enumerate(JOINT_NAMES):
-        t = f"{label} p{person}<br>{name}"
+        t = f"{header}<br>{name}"
         if errors_cm is not None:
             e = float(errors_cm[j])
             t += "<br>error: missing" if not np.isfinite(e) else f"<br>error {e:.1f} cm"
+        if scores is not None:
+            sc = float(scores[j])
+            t += f"<br>score {sc:.2f}" + (" (not detected)" if not sc > 0 else "")
+        if recovered is not None and recovered[j]:
+            t += "<br>recovered by the limb prior"
         if not valid[j]:
             t += "<br>(no label)"
         out.append(t)
@@ -179,6 +240,10 @@ def skeleton_traces(
     dash: str = "solid",
     show_colorbar: bool = False,
     marker_size: float = 3.5,
+    *,
+    scores: np.ndarray | None = None,
+    recovered: np.ndarray | None = None,
+    name: str | None = None,
 ) -> list[go.Scatter3d]:
     """Bones and joints of one skeleton as two plotly traces.
 
@@ -195,13 +260,20 @@ def skeleton_traces(
         dash: line dash of the bones (``"solid"``, ``"dash"``, ...).
         show_colorbar: draw the error colour bar (once per figure).
         marker_size: joint marker size, px.
+        scores: (J,) float32 2D scores in [0, 1] (0 = not detected), shown on hover.
+        recovered: (J,) bool, joints the limb prior filled in: hollow markers,
+            and said on hover.
+        name: name of the skeleton (e.g. ``"track 3"``): the traces are then
+            named ``name`` (joints, the legend entry) and ``"<name> bones"``,
+            and the hover text starts with it.
 
     Returns:
         ``[bones, joints]``: a lines trace named ``"<label> bones p<person>"``
-        and a markers trace named ``"<label> joints p<person>"`` whose
-        ``text`` holds one hover string per joint (joint name, error in cm).
+        and a markers trace named ``"<label> joints p<person>"`` (or, with
+        ``name``, ``"<name> bones"`` and ``name``) whose ``text`` holds one
+        hover string per joint (joint name, error in cm, score, recovered).
     """
-    j3 = _poses(joints3d, "joints3d")[0]
+    j3 = as_poses(joints3d, "joints3d")[0]
     valid = np.ones(NUM_JOINTS, bool) if valid is None else np.asarray(valid, bool)
     if valid.shape != (NUM_JOINTS,):
         raise ShapeError(f"valid has shape {valid.shape}, expected ({NUM_JOINTS},)")
@@ -209,16 +281,20 @@ def skeleton_traces(
         errors_cm = np.asarray(errors_cm, dtype=np.float32).reshape(-1)
         if errors_cm.shape != (NUM_JOINTS,):
             raise ShapeError(f"errors_cm has shape {errors_cm.shape}, expected ({NUM_JOINTS},)")
+    if scores is not None:
+        scores = joint_scores(np.reshape(scores, (1, -1)), 1, "scores")[0]
+    if recovered is not None:
+        recovered = joint_flags(np.reshape(recovered, (1, -1)), 1, "recovered")[0]
     colour = colour or person_colour(person)
-    group = f"{label} p{person}"
-    poly = _bone_polyline(j3)
+    group = f"{label} p{person}" if name is None else name
+    poly = bone_polyline(j3)
     bones = go.Scatter3d(
         x=poly[:, 0],
         y=poly[:, 1],
         z=poly[:, 2],
         mode="lines",
         line=dict(color=colour, width=5, dash=dash),
-        name=f"{label} bones p{person}",
+        name=f"{label} bones p{person}" if name is None else f"{name} bones",
         legendgroup=group,
         showlegend=False,
         hoverinfo="skip",
@@ -237,15 +313,19 @@ def skeleton_traces(
         )
     else:
         marker = dict(size=marker_size, color=colour)
+    if recovered is not None and recovered.any():
+        marker["symbol"] = np.where(recovered, "circle-open", "circle").tolist()
     joints = go.Scatter3d(
         x=j3[:, 0],
         y=j3[:, 1],
         z=j3[:, 2],
         mode="markers",
         marker=marker,
-        name=f"{label} joints p{person}",
+        name=f"{label} joints p{person}" if name is None else name,
         legendgroup=group,
-        text=_hover_texts(label, person, errors_cm, valid),
+        text=_hover_texts(
+            f"{label} p{person}" if name is None else name, errors_cm, valid, scores, recovered
+        ),
         hovertemplate="%{text}<extra></extra>",
     )
     return [bones, joints]
@@ -297,7 +377,7 @@ def frustum_trace(camera: Camera, depth: float = 1.0) -> go.Scatter3d:
 
 def lifted_trace(points: np.ndarray, person: int = 0) -> go.Scatter3d:
     """Lifted 2D detections of one person, (J, 3) metres (NaN: not detected), as crosses."""
-    p = _poses(points, "lifted")[0]
+    p = as_poses(points, "lifted")[0]
     return go.Scatter3d(
         x=p[:, 0],
         y=p[:, 1],
@@ -383,6 +463,10 @@ def frame_figure(
     frustum_depth: float = 0.5,
     title: str | None = None,
     height: int = 520,
+    *,
+    track_ids: np.ndarray | list[int] | None = None,
+    scores: np.ndarray | None = None,
+    recovered: np.ndarray | None = None,
 ) -> go.Figure:
     """One depth frame in 3D: point cloud, GT and predicted skeletons, frustum.
 
@@ -394,12 +478,25 @@ def frame_figure(
     the scene to the camera and shrink the person, is left out unless
     ``show_frustum=True``.
 
+    Predictions without ground truth: when the frame has no people (a user's own
+    depth frame) or ``track_ids`` is given, ``pred`` is not aligned with
+    ``frame.people`` but *is* the people to draw ("free" predictions, any
+    number P): each row gets its own colour, by track id when ``track_ids`` is
+    given (:func:`rposelib.viz.overlay.track_colour`, the same in every frame)
+    and by row otherwise, with traces named ``"track <id>"`` / ``"track <id>
+    bones"`` (or ``"<pred_label> <r>"`` / ``"<pred_label> <r> bones"``). There
+    are no errors to colour by; ground-truth people, if the frame has any, are
+    drawn in dark grey, and ``person`` (a row of ``pred``) is only allowed on a
+    frame without ground truth. With ground truth and no ``track_ids`` the
+    behaviour is the aligned one above.
+
     Args:
-        frame: the frame (its depth, camera and ground-truth people).
+        frame: the frame (its depth, camera and ground-truth people, possibly none).
         pred: (P, J, 3) metres, predictions aligned with ``frame.people``
             (row ``i`` is the prediction for person ``i``; NaN rows/joints are
-            missing predictions), or None.
-        person: show only this person (index into ``frame.people``), or None for all.
+            missing predictions), or free predictions (see above), or None.
+        person: show only this person (index into ``frame.people``, or into
+            ``pred`` for free predictions), or None for all.
         lifted: (P, J, 3) metres, lifted 2D detections aligned the same way, or None.
         false_detections: (Q, J, 3) metres, predicted people matched to no one
             (drawn grey as ``"false det bones q<k>"`` / ``"false det joints q<k>"``
@@ -417,22 +514,67 @@ def frame_figure(
         frustum_depth: depth of the frustum's far rectangle, metres.
         title: figure title.
         height: figure height, px.
+        track_ids: (P,) integer track ids of the rows of ``pred`` (stable over
+            frames, e.g. the pipeline's tracker): makes the predictions free and
+            colours and names them by track; None: by row.
+        scores: (P, J) float32 2D scores in [0, 1] of the rows of ``pred``
+            (0 = not detected), shown on hover, or None.
+        recovered: (P, J) bool, joints of ``pred`` the limb prior filled in
+            (hollow markers, said on hover), or None.
 
     Returns:
         A ``go.Figure`` whose traces are named as described in the module docstring.
+
+    Raises:
+        ShapeError: an array argument has the wrong shape (the message names it).
+        ValueRangeError: ``person`` is out of range, or given with free
+            predictions on a frame that has ground truth.
     """
+    n = len(frame.people)
+    free = pred is not None and (track_ids is not None or (n == 0 and np.size(pred) > 0))
+    if pred is not None:
+        pred = as_poses(pred, "pred") if np.size(pred) else np.zeros((0, NUM_JOINTS, 3), np.float32)
+    elif track_ids is not None or scores is not None or recovered is not None:
+        raise ValueRangeError("track_ids, scores and recovered describe pred, but pred is None")
+    p = 0 if pred is None else len(pred)
+    ids = None if track_ids is None else track_id_array(track_ids, p, "track_ids")
+    if scores is not None:
+        scores = joint_scores(scores, p, "scores")
+    if recovered is not None:
+        recovered = joint_flags(recovered, p, "recovered")
+    if free:
+        assert pred is not None
+        return _free_figure(
+            frame,
+            pred,
+            ids,
+            scores,
+            recovered,
+            person=person,
+            lifted=lifted,
+            false_detections=false_detections,
+            pred_label=pred_label,
+            show_gt=show_gt,
+            show_points=show_points,
+            show_frustum=show_frustum,
+            voxel_size=voxel_size,
+            max_points=max_points,
+            crop_margin=crop_margin,
+            fit_margin=fit_margin,
+            frustum_depth=frustum_depth,
+            title=title,
+            height=height,
+        )
     gt = frame.joints3d()
     valid = frame.valid()
-    n = len(gt)
-    if pred is not None:
-        pred = _poses(pred, "pred") if np.size(pred) else np.zeros((0, NUM_JOINTS, 3), np.float32)
-        if len(pred) != n:
-            raise ShapeError(
-                f"pred has {len(pred)} people but the frame has {n}; expected predictions "
-                "aligned with frame.people (use rposelib.viz.align_predictions)"
-            )
+    if pred is not None and len(pred) != n:
+        raise ShapeError(
+            f"pred has {len(pred)} people but the frame has {n}; expected predictions "
+            "aligned with frame.people (use rposelib.viz.align_predictions), or pass "
+            "track_ids to draw them as they are"
+        )
     if lifted is not None:
-        lifted = _poses(lifted, "lifted")
+        lifted = as_poses(lifted, "lifted")
         if len(lifted) != n:
             raise ShapeError(f"lifted has {len(lifted)} people but the frame has {n}")
     if person is not None and not 0 <= person < n:
@@ -473,18 +615,14 @@ def frame_figure(
                 valid=valid[i],
                 dash="dash",
                 show_colorbar=first_colourbar,
+                scores=None if scores is None else scores[i],
+                recovered=None if recovered is None else recovered[i],
             )
             first_colourbar = False
         if lifted is not None and np.any(np.isfinite(lifted[i])):
             traces.append(lifted_trace(lifted[i], i))
-    if false_detections is not None and person is None and np.size(false_detections):
-        for k, q in enumerate(_poses(false_detections, "false_detections")):
-            bones, joints = skeleton_traces(q, "false det", k, colour="rgba(110,110,110,0.9)")
-            bones.name, joints.name = f"false det bones q{k}", f"false det joints q{k}"
-            joints.text = [
-                t.replace(f"false det p{k}", f"false detection q{k}") for t in joints.text
-            ]
-            traces += [bones, joints]
+    if person is None:
+        traces += _false_detection_traces(false_detections)
     fig = go.Figure(traces)
     if title is None:  # MPJPE over labelled joints, as rposelib.viz.browse.person_errors
         title = _default_title(
@@ -503,6 +641,25 @@ def frame_figure(
             None if person is not None else false_detections,  # drawn only with everyone
             margin=fit_margin,
         )
+    return _finish_layout(fig, title, box, height)
+
+
+def _false_detection_traces(false_detections: np.ndarray | None) -> list[go.Scatter3d]:
+    """Grey skeletons of predicted people matched to no one (``"false det ... q<k>"``)."""
+    traces: list[go.Scatter3d] = []
+    if false_detections is None or not np.size(false_detections):
+        return traces
+    for k, q in enumerate(as_poses(false_detections, "false_detections")):
+        bones, joints = skeleton_traces(q, "false det", k, colour="rgba(110,110,110,0.9)")
+        bones.name, joints.name = f"false det bones q{k}", f"false det joints q{k}"
+        joints.text = [t.replace(f"false det p{k}", f"false detection q{k}") for t in joints.text]
+        traces += [bones, joints]
+    return traces
+
+
+def _finish_layout(
+    fig: go.Figure, title: str, box: tuple[np.ndarray, np.ndarray] | None, height: int
+) -> go.Figure:
     fig.update_layout(
         title=dict(text=title, font=dict(size=14)),
         scene=scene_layout(box),
@@ -514,6 +671,130 @@ def frame_figure(
     return fig
 
 
+def _cloud(
+    frame: Frame,
+    shown: np.ndarray,
+    voxel_size: float,
+    max_points: int | None,
+    crop_margin: float | None,
+) -> np.ndarray:
+    """The frame's point cloud, cropped to ``crop_margin`` around ``shown`` (K, 3), capped."""
+    pts = depth_point_cloud(frame.depth, frame.camera, voxel_size, None, None)
+    shown = shown[np.all(np.isfinite(shown), axis=1)]
+    if len(shown) and crop_margin is not None and len(pts):
+        lo, hi = shown.min(0) - crop_margin, shown.max(0) + crop_margin
+        pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+    if max_points is not None and len(pts) > max_points:
+        keep = np.random.default_rng(0).choice(len(pts), size=max_points, replace=False)
+        pts = pts[np.sort(keep)]
+    return pts
+
+
+def _free_figure(
+    frame: Frame,
+    pred: np.ndarray,
+    ids: np.ndarray | None,
+    scores: np.ndarray | None,
+    recovered: np.ndarray | None,
+    *,
+    person: int | None,
+    lifted: np.ndarray | None,
+    false_detections: np.ndarray | None,
+    pred_label: str,
+    show_gt: bool,
+    show_points: bool,
+    show_frustum: bool | None,
+    voxel_size: float,
+    max_points: int | None,
+    crop_margin: float | None,
+    fit_margin: float | None,
+    frustum_depth: float,
+    title: str | None,
+    height: int,
+) -> go.Figure:
+    """:func:`frame_figure` for free predictions (the rows of ``pred`` are the people)."""
+    p, n = len(pred), len(frame.people)
+    if lifted is not None:
+        lifted = as_poses(lifted, "lifted")
+        if len(lifted) != p:
+            raise ShapeError(
+                f"lifted has {len(lifted)} people but pred has {p}; "
+                "expected one row per row of pred"
+            )
+    if person is not None:
+        if n:
+            raise ValueRangeError(
+                "person selects one of frame.people, but with track_ids the predictions are "
+                "not aligned with them; leave person out, or align the predictions "
+                "(rposelib.viz.align_predictions) and leave track_ids out"
+            )
+        if not 0 <= person < p:
+            raise ValueRangeError(f"person {person} out of range; pred has {p} people")
+    found = np.any(np.isfinite(pred), axis=(1, 2))  # (P,) rows with a joint to draw
+    rows = [r for r in (range(p) if person is None else [person]) if found[r]]
+    single = rows[0] if len(rows) == 1 and not n else None  # the one person this view shows
+    if show_frustum is None:
+        show_frustum = single is None
+    gt = frame.joints3d() if n and show_gt else np.zeros((0, NUM_JOINTS, 3), np.float32)
+    names = (
+        [f"track {t}" for t in ids] if ids is not None else [f"{pred_label} {r}" for r in range(p)]
+    )
+
+    traces: list[go.Scatter3d] = []
+    if show_points:
+        shown = np.concatenate([pred[rows].reshape(-1, 3), gt.reshape(-1, 3)])
+        traces.append(point_cloud_trace(_cloud(frame, shown, voxel_size, max_points, crop_margin)))
+    if show_frustum:
+        traces.append(frustum_trace(frame.camera, depth=frustum_depth))
+    valid = frame.valid()
+    for i in range(len(gt)):  # ground truth, if any, in grey: the colours belong to the tracks
+        traces += skeleton_traces(
+            gt[i], "GT", i, colour="rgba(70,70,70,0.8)", valid=valid[i], marker_size=2.5
+        )
+    for r in rows:
+        colour = track_colour(int(ids[r])) if ids is not None else person_colour(r)
+        traces += skeleton_traces(
+            pred[r],
+            pred_label,
+            r,
+            colour=colour,
+            scores=None if scores is None else scores[r],
+            recovered=None if recovered is None else recovered[r],
+            name=names[r],
+        )
+        if lifted is not None and np.any(np.isfinite(lifted[r])):
+            lt = lifted_trace(lifted[r], r)
+            lt.marker.color = colour
+            lt.text = [f"{names[r]} lifted<br>{j}" for j in JOINT_NAMES]
+            traces.append(lt)
+    if person is None:
+        traces += _false_detection_traces(false_detections)
+    fig = go.Figure(traces)
+    if title is None:
+        title = f"frame {_frame_name(frame)}".strip()
+        if person is not None:
+            title += f" — {names[person]}"
+        else:
+            what = "tracks " + ", ".join(str(int(ids[r])) for r in rows) if ids is not None else ""
+            title += f" — {len(rows)} {'person' if len(rows) == 1 else 'people'} ({pred_label})"
+            title += f": {what}" if what and rows else ""
+    box = None
+    if single is not None and fit_margin is not None:
+        box = joints_box(
+            pred[single], None if lifted is None else lifted[single], margin=fit_margin
+        )
+    return _finish_layout(fig, title, box, height)
+
+
+def _frame_name(frame: Frame) -> str:
+    """The frame's id from its meta (``frame_id``, ``id`` or preset #index), or ``""``."""
+    meta = frame.meta
+    name = meta.get("frame_id", meta.get("id", ""))
+    if name == "" and "index" in meta:
+        name = f"{meta.get('preset', '')} #{meta['index']}".strip()
+    return str(name)
+
+
 def _default_title(
     frame: Frame,
     person: int | None,
@@ -521,10 +802,7 @@ def _default_title(
     found: np.ndarray | None = None,
     pred_label: str = "pred",
 ) -> str:
-    meta = frame.meta
-    name = meta.get("frame_id", meta.get("id", ""))
-    if name == "" and "index" in meta:
-        name = f"{meta.get('preset', '')} #{meta['index']}".strip()
+    name = _frame_name(frame)
     t = f"frame {name}" if name != "" else "frame"
     t += " — all people" if person is None else f" — person {person}"
     if errors is not None and errors.size:
