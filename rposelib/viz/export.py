@@ -246,6 +246,7 @@ def export_html(
         include_plotlyjs=True,
         full_html=True,
         config={"displaylogo": False, "responsive": True},
+        auto_play=False,  # an animated figure waits for its play button
     )
     html = html.replace("<head>", f"<head>\n<title>{_escape(title)}</title>", 1)
     if test_hooks:
