@@ -18,7 +18,23 @@ import numpy as np
 
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 
-__all__ = ["Camera", "ITOP_XTION", "PANOPTIC_KINECT2", "PRESETS", "get_camera"]
+__all__ = [
+    "Camera",
+    "FOCAL_RANGE",
+    "SIZE_RANGE",
+    "PRINCIPAL_MARGIN",
+    "ITOP_XTION",
+    "PANOPTIC_KINECT2",
+    "PRESETS",
+    "get_camera",
+]
+
+#: Accepted focal lengths, pixels (depth sensors have a few hundred).
+FOCAL_RANGE = (1.0, 100_000.0)
+#: Accepted image width and height, pixels.
+SIZE_RANGE = (4, 16_384)
+#: The principal point must lie within this many image sizes of the image.
+PRINCIPAL_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -26,10 +42,16 @@ class Camera:
     """Intrinsics of a pinhole depth camera.
 
     Attributes:
-        fx, fy: focal lengths, pixels.
-        cx, cy: principal point, pixels.
-        width, height: image size, pixels.
+        fx, fy: focal lengths, pixels, within :data:`FOCAL_RANGE` (1..100000).
+        cx, cy: principal point, pixels, within :data:`PRINCIPAL_MARGIN` (2) image
+            sizes of the image (``-2 W <= cx <= 3 W``).
+        width, height: image size, pixels, within :data:`SIZE_RANGE` (4..16384).
         name: a label, e.g. the sensor.
+
+    Raises:
+        ValueRangeError: a value that is not a finite number or is outside those
+            ranges (an absurd camera, e.g. fx = 1e-30, would make every lifted
+            point nonsense).
     """
 
     fx: float
@@ -42,21 +64,48 @@ class Camera:
 
     def __post_init__(self) -> None:
         for key in ("fx", "fy", "cx", "cy"):
-            v = float(getattr(self, key))
+            raw = getattr(self, key)
+            if isinstance(raw, bool) or not isinstance(raw, (int, float, np.integer, np.floating)):
+                raise ValueRangeError(
+                    f"Camera.{key} must be a number of pixels, got {type(raw).__name__} {raw!r}"
+                )
+            v = float(raw)
             if not math.isfinite(v):
                 raise ValueRangeError(f"Camera.{key} must be finite, got {v}")
-        if not (self.fx > 0 and self.fy > 0):
-            raise ValueRangeError(
-                f"Camera focal lengths must be > 0 pixels, got fx={self.fx}, fy={self.fy}"
-            )
+        for key in ("width", "height"):
+            raw = getattr(self, key)
+            if isinstance(raw, bool) or not isinstance(raw, (int, float, np.integer, np.floating)):
+                raise ValueRangeError(
+                    f"Camera.{key} must be a whole number of pixels, got "
+                    f"{type(raw).__name__} {raw!r}"
+                )
+        if not (math.isfinite(float(self.width)) and math.isfinite(float(self.height))):
+            raise ValueRangeError(f"Camera size must be finite, got {self.width}x{self.height}")
         if int(self.width) != self.width or int(self.height) != self.height:
             raise ValueRangeError(
                 f"Camera size must be whole pixels, got {self.width}x{self.height}"
             )
-        if self.width <= 0 or self.height <= 0:
+        lo, hi = SIZE_RANGE
+        if not (lo <= self.width <= hi and lo <= self.height <= hi):
             raise ValueRangeError(
-                f"Camera size must be positive, got width={self.width}, height={self.height}"
+                f"Camera size must be positive and within {lo}..{hi} pixels per side, got "
+                f"width={self.width}, height={self.height}"
             )
+        flo, fhi = FOCAL_RANGE
+        if not (flo <= self.fx <= fhi and flo <= self.fy <= fhi):
+            raise ValueRangeError(
+                f"Camera focal lengths must be > 0 pixels, within {flo:g}..{fhi:g} px (a real "
+                f"depth sensor's is a few hundred), got fx={self.fx}, fy={self.fy}"
+            )
+        m = PRINCIPAL_MARGIN
+        for key, size in (("cx", self.width), ("cy", self.height)):
+            v = float(getattr(self, key))
+            if not -m * size <= v <= (m + 1) * size:
+                raise ValueRangeError(
+                    f"Camera.{key} = {v} px is far outside a {self.width}x{self.height} image; "
+                    f"expected the principal point within {m:g} image sizes of it "
+                    f"({-m * size:g}..{(m + 1) * size:g} px, normally near the centre)"
+                )
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
 
@@ -81,6 +130,8 @@ class Camera:
     def from_dict(cls, d: dict) -> Camera:
         """Inverse of :meth:`to_dict`."""
         keys = ("fx", "fy", "cx", "cy", "width", "height")
+        if not isinstance(d, dict):
+            raise ValueRangeError(f"camera must be a dict with keys {keys}, got {type(d).__name__}")
         missing = [k for k in keys if k not in d]
         if missing:
             raise ValueRangeError(f"camera dict lacks keys {missing}; expected {keys}")

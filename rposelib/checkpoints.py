@@ -22,6 +22,8 @@ Saving is atomic: the file is written beside its destination and renamed.
 from __future__ import annotations
 
 import os
+import pickle
+import re
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -35,6 +37,9 @@ from rposelib.errors import CheckpointError
 __all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "to_plain"]
 
 FORMAT = "rposelib-checkpoint-v1"
+#: File mode of a written checkpoint (the same as the limb prior's ``prior.npz``).
+FILE_MODE = 0o644
+_GLOBAL_RE = re.compile(r"GLOBAL ([\w.]+)")
 _KEYS = ("format", "kind", "model", "config", "state_dict", "stats", "trained_on", "extra")
 
 
@@ -114,12 +119,33 @@ def save_checkpoint(
     try:
         with os.fdopen(fd, "wb") as fh:
             torch.save(payload, fh)
+        os.chmod(tmp, FILE_MODE)  # mkstemp makes it private; readable like any data file
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def _unsafe_message(path: Path, exc: Exception) -> str:
+    """One line for a file ``weights_only`` loading refused (pickled code or objects)."""
+    text = str(exc)
+    found = _GLOBAL_RE.search(text)
+    what = f" (it refers to {found.group(1)})" if found else ""
+    lower = text.lower()
+    if found or any(w in lower for w in ("global", "reduce", "build", "class", "object")):
+        return (
+            f"{path} holds code or objects that are not weights{what} and will not be "
+            "loaded; expected an rposelib checkpoint of tensors, numbers, strings, lists "
+            "and dicts"
+        )
+    op = re.search(r"Unsupported operand \d+", text)
+    detail = f": {op.group(0).lower()}" if op else ""
+    return (
+        f"{path} is not a readable rposelib checkpoint (damaged or foreign pickle{detail}); "
+        "expected a file written by rposelib.checkpoints.save_checkpoint"
+    )
 
 
 def load_checkpoint(
@@ -143,18 +169,39 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    if path.stat().st_size == 0:
+        raise CheckpointError(f"{path} is empty (0 bytes); expected an rposelib checkpoint")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(_unsafe_message(path, exc)) from None
     except Exception as exc:  # noqa: BLE001 - any unreadable file is reported the same way
+        first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
         raise CheckpointError(
-            f"{path} is not a readable rposelib checkpoint ({type(exc).__name__}: {exc})"
-        ) from exc
+            f"{path} is not a readable rposelib checkpoint ({type(exc).__name__}: {first}); "
+            "expected a file written by rposelib.checkpoints.save_checkpoint"
+        ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         tag = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise CheckpointError(f"{path} has format {tag!r}; expected {FORMAT!r}")
     missing = [k for k in _KEYS if k not in ckpt]
     if missing:
-        raise CheckpointError(f"{path} lacks keys {missing}")
+        raise CheckpointError(f"{path} lacks keys {missing}; expected keys {list(_KEYS)}")
+    for key, types in (("kind", str), ("model", str), ("config", dict), ("state_dict", dict)):
+        if not isinstance(ckpt[key], types):
+            raise CheckpointError(
+                f"{path} [{key}]: is a {type(ckpt[key]).__name__}, expected a {types.__name__}"
+            )
+    bad = [k for k, v in ckpt["state_dict"].items() if not isinstance(v, torch.Tensor)]
+    if bad:
+        raise CheckpointError(
+            f"{path} [state_dict]: entries {bad[:5]} are not tensors; expected tensors only"
+        )
+    for key in ("stats", "trained_on", "extra"):
+        if ckpt[key] is not None and not isinstance(ckpt[key], dict):
+            raise CheckpointError(
+                f"{path} [{key}]: is a {type(ckpt[key]).__name__}, expected a dict or None"
+            )
     if kind is not None and ckpt["kind"] != kind:
         raise CheckpointError(f"{path} holds a {ckpt['kind']!r} checkpoint; expected {kind!r}")
     if model is not None:
