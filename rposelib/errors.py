@@ -14,6 +14,7 @@ __all__ = [
     "DataFormatError",
     "CheckpointError",
     "ConfigError",
+    "UnitsError",
 ]
 
 
@@ -39,6 +40,14 @@ class CheckpointError(RposeError, ValueError):
 
 class ConfigError(RposeError, ValueError):
     """An unknown preset, architecture or option was requested."""
+
+
+class UnitsError(DataFormatError):
+    """Depth or joints outside the physical range of a sensor: most likely the wrong units.
+
+    The message names the range found and the units flag to pass (millimetres
+    read as metres give depths of kilometres and people hundreds of metres tall).
+    """
 
 
 def describe_array(a: object) -> str:

@@ -41,6 +41,9 @@ all dataset readers in :mod:`rposelib.datasets` share.
 from __future__ import annotations
 
 import logging
+import struct
+import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -49,14 +52,18 @@ import cv2
 import numpy as np
 import scipy.io
 
-from rposelib.camera import PRESETS, Camera, get_camera
-from rposelib.errors import DataFormatError, ValueRangeError, describe_array
+from rposelib.camera import PRESETS, SIZE_RANGE, Camera, get_camera
+from rposelib.errors import DataFormatError, UnitsError, ValueRangeError, describe_array
 from rposelib.frames import Frame, sanitize_depth
 
 __all__ = [
     "AUTO_METRES_MAX",
     "MIN_PLAUSIBLE_MAX_M",
+    "MAX_ARRAY_BYTES",
+    "MAX_PERSON_EXTENT_M",
     "check_depth_range",
+    "check_joints_range",
+    "read_npz_arrays",
     "DEPTH_SUFFIXES",
     "new_report",
     "note_skip",
@@ -65,6 +72,8 @@ __all__ = [
     "read_depth_file",
     "read_depth_frames",
     "load_raw_depth",
+    "png_header",
+    "read_npy_array",
 ]
 
 log = logging.getLogger(__name__)
@@ -73,6 +82,11 @@ log = logging.getLogger(__name__)
 AUTO_METRES_MAX = 20.0
 #: A frame whose largest reading is below this (metres) cannot come from a depth sensor.
 MIN_PLAUSIBLE_MAX_M = 0.1
+#: Largest array a reader decodes from one file (bytes); a header claiming more is refused
+#: before anything is allocated.
+MAX_ARRAY_BYTES = 1 << 30
+#: No person is taller (or wider, arms spread) than this many metres.
+MAX_PERSON_EXTENT_M = 2.5
 #: File suffixes :func:`read_depth_file` understands.
 DEPTH_SUFFIXES = (".npy", ".npz", ".mat", ".png")
 #: How many example ids a report keeps per skip reason.
@@ -205,59 +219,289 @@ def check_depth_range(
     lo, hi = float(finite.min()), float(finite.max())
     seen = f"after reading it as {units!r} the depth spans {lo:.4g} to {hi:.4g} m"
     if hi < MIN_PLAUSIBLE_MAX_M:
-        raise DataFormatError(
+        raise UnitsError(
             f"{where}: {seen}, nearer than any depth sensor measures (all readings < "
             f"{MIN_PLAUSIBLE_MAX_M:g} m); the numbers look like metres: pass units='m' "
             "(rpose run --units m)"
         )
     if float_input and units == "m" and hi >= AUTO_METRES_MAX:
-        raise DataFormatError(
+        raise UnitsError(
             f"{where}: {seen}, beyond any indoor depth sensor (>= {AUTO_METRES_MAX:g} m); "
             "the numbers look like millimetres: pass units='mm' (rpose run --units mm)"
         )
 
 
+def check_joints_range(
+    joints_m: np.ndarray,
+    valid: np.ndarray | None,
+    where: str,
+    units: str = "metres",
+    max_distance: float = AUTO_METRES_MAX,
+    max_extent: float = MAX_PERSON_EXTENT_M,
+) -> None:
+    """Raise :class:`UnitsError` when joints cannot be a person in front of a depth sensor.
+
+    A valid joint farther than ``max_distance`` metres from the camera on any
+    axis, or a person whose valid joints span more than ``max_extent`` metres
+    along an axis (taller than any person), is a units error: millimetres or
+    centimetres read as metres.
+
+    Args:
+        joints_m: (..., J, 3) joints already converted to metres (camera or world frame).
+        valid: (..., J) bool, joints to look at (None: all finite joints).
+        where: the file and key, for the message.
+        units: the units the file was read in, for the message.
+        max_distance, max_extent: the limits, metres.
+    """
+    j = np.asarray(joints_m, dtype=np.float64)
+    if j.ndim < 2 or j.shape[-1] != 3:
+        raise DataFormatError(f"{where}: joints have {describe_array(j)}, expected (..., J, 3)")
+    ok = np.all(np.isfinite(j), axis=-1)
+    if valid is not None:
+        ok &= np.asarray(valid, dtype=bool)
+    if not ok.any():
+        return
+    far = np.abs(np.where(ok[..., None], j, 0.0)).max()
+    if far > max_distance:
+        raise UnitsError(
+            f"{where}: a joint lies {far:.6g} m from the camera after reading the coordinates "
+            f"as {units}, beyond any depth sensor's range ({max_distance:g} m); the numbers look "
+            "like millimetres (or centimetres), expected metres"
+        )
+    flat = j.reshape(-1, j.shape[-2], 3)
+    okf = ok.reshape(-1, j.shape[-2])
+    lo = np.where(okf[..., None], flat, np.inf).min(axis=1)
+    hi = np.where(okf[..., None], flat, -np.inf).max(axis=1)
+    has = okf.sum(axis=1) >= 2
+    if has.any():
+        extent = (hi - lo)[has].max(axis=1)
+        k = int(np.argmax(extent))
+        if extent[k] > max_extent:
+            person = int(np.flatnonzero(has)[k])
+            raise UnitsError(
+                f"{where}: person {person} spans {extent[k]:.4g} m after reading the "
+                f"coordinates as {units}, taller than any person ({max_extent:g} m); the numbers "
+                "look like millimetres (or centimetres), expected metres"
+            )
+
+
+# -- safe array files ---------------------------------------------------------------------------
+def _npy_header(fh: Any, where: str, available: int) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """Read and check a ``.npy`` header from ``fh`` (positioned at the start of the array).
+
+    ``available`` is the number of bytes the array's file (or zip member) holds,
+    header included; the data the header claims must fit in it, and in
+    :data:`MAX_ARRAY_BYTES`, before anything is allocated.
+    """
+    try:
+        start = fh.tell()
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+        header = fh.tell() - start
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError, struct.error) as exc:
+        raise DataFormatError(f"{where}: not a readable .npy array (bad header: {exc})") from None
+    if dtype.hasobject or dtype.fields is not None:
+        raise DataFormatError(
+            f"{where}: holds dtype {dtype} (Python objects or records); expected plain numbers"
+        )
+    count = 1
+    for d in shape:
+        count *= int(d)
+    need = count * dtype.itemsize
+    if need > MAX_ARRAY_BYTES:
+        raise DataFormatError(
+            f"{where}: the header claims a {shape} {dtype} array ({need / 2**30:.3g} GiB), more "
+            f"than a reader decodes ({MAX_ARRAY_BYTES / 2**30:.3g} GiB); refused before reading"
+        )
+    if header + need > available:
+        raise DataFormatError(
+            f"{where}: the header claims a {shape} {dtype} array of {need} bytes but only "
+            f"{max(available - header, 0)} follow; the file is truncated or damaged"
+        )
+    return tuple(int(d) for d in shape), bool(fortran), dtype
+
+
+def _read_npy_body(fh: Any, where: str, shape, fortran: bool, dtype: np.dtype) -> np.ndarray:
+    count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+    data = fh.read(count * dtype.itemsize)
+    if len(data) != count * dtype.itemsize:
+        raise DataFormatError(
+            f"{where}: holds {len(data)} bytes of array data, expected {count * dtype.itemsize} "
+            f"for {shape} {dtype}; the file is truncated or damaged"
+        )
+    arr = np.frombuffer(data, dtype=dtype, count=count)
+    order = "F" if fortran else "C"
+    return arr.reshape(shape, order=order).copy()
+
+
+def read_npy_array(path: str | Path) -> np.ndarray:
+    """A ``.npy`` file's array, its header checked before anything is allocated.
+
+    Raises:
+        DataFormatError: missing, empty, truncated or damaged file, an object or
+            record dtype, or a header claiming more than :data:`MAX_ARRAY_BYTES`.
+    """
+    path = Path(path)
+    size = path.stat().st_size if path.is_file() else -1
+    if size < 0:
+        raise DataFormatError(f"{path}: no such file")
+    if size == 0:
+        raise DataFormatError(f"{path}: empty file (0 bytes); expected a .npy array")
+    where = f"{path}"
+    with open(path, "rb") as fh:
+        shape, fortran, dtype = _npy_header(fh, where, size)
+        return _read_npy_body(fh, where, shape, fortran, dtype)
+
+
+def read_npz_arrays(
+    path: str | Path, keys: tuple[str, ...] | None = None, what: str = ".npz archive"
+) -> dict[str, np.ndarray]:
+    """Arrays of an ``.npz`` archive (all, or only ``keys``), every header checked first.
+
+    Each member's header must claim no more bytes than the member holds (and no
+    more than :data:`MAX_ARRAY_BYTES`), so a damaged or hostile archive is
+    refused before anything large is allocated.
+
+    Args:
+        path: the archive.
+        keys: the arrays to read (without ``.npy``); missing ones are simply absent
+            from the result. None reads all.
+        what: what the file should be, for messages (``"shard"``, ``"limb prior"``).
+
+    Raises:
+        DataFormatError: not a zip archive, a damaged member (CRC, zlib, truncation),
+            an object dtype, or an oversized header; the message names the file and key.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(f"{path}: no such file (expected a {what})")
+    if path.stat().st_size == 0:
+        raise DataFormatError(f"{path}: empty file (0 bytes); expected a {what}")
+    out: dict[str, np.ndarray] = {}
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, struct.error) as exc:
+        raise DataFormatError(f"{path}: not a readable {what} (not a zip archive: {exc})") from None
+    with zf:
+        members = {i.filename[:-4]: i for i in zf.infolist() if i.filename.endswith(".npy")}
+        for key, info in members.items():
+            if keys is not None and key not in keys:
+                continue
+            where = f"{path} [{key}]"
+            try:
+                with zf.open(info) as fh:
+                    shape, fortran, dtype = _npy_header(fh, where, int(info.file_size))
+                    out[key] = _read_npy_body(fh, where, shape, fortran, dtype)
+            except DataFormatError:
+                raise
+            except (
+                zipfile.BadZipFile,
+                zlib.error,
+                EOFError,
+                OSError,
+                ValueError,
+                NotImplementedError,
+                RuntimeError,
+                struct.error,
+            ) as exc:
+                raise DataFormatError(
+                    f"{where}: cannot be read from the {what} (truncated or damaged: {exc})"
+                ) from None
+    return out
+
+
 # -- readers ----------------------------------------------------------------------------
 def _load_npy(path: Path) -> np.ndarray:
-    try:
-        return np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise DataFormatError(f"{path}: not a readable .npy array ({exc})") from exc
+    return read_npy_array(path)
 
 
 def _load_mat(path: Path, key: str) -> np.ndarray:
-
+    if path.stat().st_size == 0:
+        raise DataFormatError(f"{path}: empty file (0 bytes); expected a MATLAB .mat file")
     try:
         mat = scipy.io.loadmat(path)
-    except (ValueError, OSError, NotImplementedError) as exc:
-        raise DataFormatError(f"{path}: not a readable MATLAB .mat file ({exc})") from exc
+    except MemoryError:
+        raise DataFormatError(
+            f"{path}: its headers claim an array too large to read; the file is damaged"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - scipy's parser raises many types on damaged files
+        raise DataFormatError(
+            f"{path}: not a readable MATLAB .mat file ({type(exc).__name__}: {exc})"
+        ) from None
     if key not in mat:
         keys = sorted(k for k in mat if not k.startswith("__"))
         raise DataFormatError(f"{path}: missing key {key!r}; found keys {keys}")
-    return np.asarray(mat[key])
+    arr = mat[key]
+    if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "biuf":
+        raise DataFormatError(
+            f"{path} [{key}]: holds {describe_array(arr)}, expected a numeric depth array"
+        )
+    return np.asarray(arr)
+
+
+#: The eight bytes every PNG starts with.
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_header(path: str | Path) -> tuple[int, int, int, int]:
+    """``(width, height, bit depth, colour type)`` from a PNG's IHDR chunk, without decoding.
+
+    Raises:
+        DataFormatError: not a PNG, or an IHDR chunk that is missing or damaged.
+    """
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(33)
+    if len(head) < 33 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise DataFormatError(
+            f"{path}: not a PNG file (no PNG signature and IHDR chunk in its first 33 bytes)"
+        )
+    (length,) = struct.unpack(">I", head[8:12])
+    width, height, bit_depth, colour = struct.unpack(">IIBB", head[16:26])
+    if length != 13 or zlib.crc32(head[12:29]) != struct.unpack(">I", head[29:33])[0]:
+        raise DataFormatError(f"{path} [IHDR]: damaged PNG header (bad length or CRC)")
+    return int(width), int(height), int(bit_depth), int(colour)
 
 
 def _load_png(path: Path) -> np.ndarray:
-
+    width, height, bit_depth, colour = png_header(path)
+    lo, hi = SIZE_RANGE
+    if not (lo <= width <= hi and lo <= height <= hi):
+        raise DataFormatError(
+            f"{path} [IHDR]: the header claims a {width}x{height} image; expected a depth "
+            f"image of {lo}..{hi} pixels per side (refused before decoding)"
+        )
+    if bit_depth != 16 or colour != 0:
+        raise DataFormatError(
+            f"{path} [IHDR]: a PNG of bit depth {bit_depth}, colour type {colour}; expected a "
+            "single-channel 16-bit (grey, colour type 0) depth image in millimetres"
+        )
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise DataFormatError(f"{path}: OpenCV could not read it as an image")
-    if img.ndim != 2 or img.dtype != np.uint16:
+        raise DataFormatError(f"{path}: OpenCV could not decode it (a damaged PNG)")
+    if img.ndim != 2 or img.dtype != np.uint16 or img.shape != (height, width):
         raise DataFormatError(
             f"{path}: PNG has {describe_array(img)}, expected a single-channel 16-bit "
-            "(uint16) depth image in millimetres"
+            f"(uint16) depth image in millimetres of shape {(height, width)}"
         )
     return img
 
 
 def _load_npz(path: Path, key: str) -> np.ndarray:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if key not in z.files:
-                raise DataFormatError(f"{path}: missing key {key!r}; found keys {sorted(z.files)}")
-            return np.asarray(z[key])
-    except (ValueError, OSError, EOFError) as exc:
-        raise DataFormatError(f"{path}: not a readable .npz archive ({exc})") from exc
+    arrays = read_npz_arrays(path, (key,), what=".npz archive")
+    if key not in arrays:
+        try:
+            with zipfile.ZipFile(path) as zf:
+                found = sorted(n[:-4] for n in zf.namelist() if n.endswith(".npy"))
+        except (zipfile.BadZipFile, OSError):  # pragma: no cover - read above
+            found = []
+        raise DataFormatError(f"{path}: missing key {key!r}; found keys {found}")
+    return arrays[key]
 
 
 def load_raw_depth(
