@@ -231,10 +231,12 @@ def test_bad_inputs_raise_clear_errors() -> None:
         lift(kp, depth[:100], CAM)
     with pytest.raises(ShapeError, match="dtype"):
         lift(kp, depth.astype(np.uint16), CAM)
-    bad = depth.copy()
-    bad[0, 0] = np.nan
-    with pytest.raises(ValueRangeError, match="sanitize_depth"):
-        lift(kp, bad, CAM)
+    u, v = np.rint(kp[0, sk.NECK, :2]).astype(int)
+    for value in (np.nan, np.inf, -1.0):
+        bad = depth.copy()
+        bad[v, u] = value  # under a landmark
+        with pytest.raises(ValueRangeError, match="sanitize_depth"):
+            lift(kp, bad, CAM)
     k2 = kp.copy()
     k2[0, 3, 2] = np.nan
     with pytest.raises(ValueRangeError, match="scores"):
@@ -397,34 +399,55 @@ def test_lift_ground_truth_aligns_people_with_their_truth() -> None:
         lift_ground_truth(frames, [kps[0], kps[1], kps[3], kps[2]])
 
 
-@pytest.mark.parametrize(
-    "opts",
-    [{}, {"window": 1, "max_window": 9}, {"window_metres": 0.05}, {"max_gap": 0.4}],
-    ids=["pixels", "window1", "metres", "gap"],
-)
-def test_one_shot_and_stepwise_window_search_agree(monkeypatch, opts) -> None:
-    import rposelib.pose3d.lifting as lifting_mod
+def test_bad_depth_in_a_search_window_raises() -> None:
+    """Only the pixels lifting reads are checked, but every one of them is."""
+    kp, depth = _one_person_on_plane()
+    u, v = np.rint(kp[0, sk.L_HAND, :2]).astype(int)
+    depth[v, u] = 0.0  # a hole: the 5x5 window around it is read
+    depth[v + 2, u - 2] = np.nan
+    with pytest.raises(ValueRangeError, match="sanitize_depth"):
+        lift(kp, depth, CAM)
+    depth[v + 2, u - 2] = 2.5
+    far = depth.copy()
+    far[0, 0] = np.nan  # a pixel no landmark reads: not scanned (the frame's loader cleans)
+    np.testing.assert_array_equal(lift(kp, far, CAM).points, lift(kp, depth, CAM).points)
 
-    rng = np.random.default_rng(3)
-    pts = toy_poses(30, seed=3)
-    frames = np.stack([paint(plane_depth(CAM, 5.0), pts[i::3], CAM) for i in range(3)])
-    frames[rng.random(frames.shape) < 0.6] = 0.0
-    frames[:, 60:120, 100:220] = 0.0
-    kp = keypoints_of(pts, CAM)
-    fi = np.arange(30) % 3
-    monkeypatch.setattr(lifting_mod, "_ONE_SHOT_MAX", 10_000)
-    a = lift(kp, frames, CAM, frame_index=fi, **opts)
-    monkeypatch.setattr(lifting_mod, "_ONE_SHOT_MAX", 0)
-    b = lift(kp, frames, CAM, frame_index=fi, **opts)
-    assert (a.depth_source >= 3).any() and (a.depth_source >= 2).sum() > 256
-    np.testing.assert_allclose(a.points, b.points, rtol=1e-6, atol=1e-6)
+
+def test_window_at_the_image_border_matches_reference() -> None:
+    """Windows that cross the image border take the masked path; same result."""
+    kp, depth = _one_person_on_plane(3.0)
+    kp[0, sk.HEAD, :2] = (1.2, 0.6)  # top-left corner
+    kp[0, sk.R_HAND, :2] = (CAM.width - 1.4, 100.0)  # right edge
+    for j in (sk.HEAD, sk.R_HAND):
+        u, v = np.rint(kp[0, j, :2]).astype(int)
+        depth[max(v - 3, 0) : v + 4, max(u - 3, 0) : u + 4] = 0.0
+        depth[max(v - 5, 0), max(u - 5, 0) : u + 6] = 3.3  # found by the widened window
+    a = lift(kp, depth, CAM)
+    b = lift_reference(kp, depth, CAM)
+    assert (a.depth_source[0, [sk.HEAD, sk.R_HAND]] >= 2).all() and (a.depth_source == 3).any()
+    np.testing.assert_allclose(a.points, b.points, rtol=1e-6, atol=1e-7)
     np.testing.assert_array_equal(a.depth_source, b.depth_source)
 
 
-def test_stepwise_path_matches_reference(monkeypatch) -> None:
-    import rposelib.pose3d.lifting as lifting_mod
+@pytest.mark.parametrize("max_gap", [None, 0.4, 0.8])
+def test_vectorised_matches_reference_with_max_gap(max_gap) -> None:
+    rng = np.random.default_rng(5)
+    pts = toy_poses(10, seed=5)
+    depth = paint(plane_depth(CAM, 5.0), pts, CAM)
+    depth[rng.random(CAM.shape) < 0.35] = 0.0
+    depth[80:120, 140:200] = 0.0
+    kp = keypoints_of(pts, CAM)
+    kp[..., :2] += rng.normal(0, 2.0, kp[..., :2].shape)  # some landmarks hit the wall
+    kp[rng.random((10, J)) < 0.15, 2] = 0.0
+    a = lift(kp, depth, CAM, max_gap=max_gap)
+    b = lift_reference(kp, depth, CAM, max_gap=max_gap)
+    np.testing.assert_allclose(a.points, b.points, rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(a.depth_source, b.depth_source)
+    np.testing.assert_array_equal(a.depth_failed, b.depth_failed)
+    assert (a.depth_source == 2).any() and (a.depth_source == 1).any()
 
-    monkeypatch.setattr(lifting_mod, "_ONE_SHOT_MAX", 0)
+
+def test_widening_path_matches_reference() -> None:
     rng = np.random.default_rng(8)
     pts = toy_poses(8, seed=8)
     depth = paint(plane_depth(CAM, 4.5), pts, CAM)

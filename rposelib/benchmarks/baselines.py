@@ -27,7 +27,43 @@ from rposelib.skeleton import (
     TRUNK_JOINTS,
 )
 
-__all__ = ["lift_reference", "lift_people_reference", "recover_reference"]
+__all__ = ["lift_official_loop", "lift_reference", "lift_people_reference", "recover_reference"]
+
+
+def lift_official_loop(
+    keypoints2d: np.ndarray, depth: np.ndarray, camera: Camera
+) -> list[list[list[float]]]:
+    """The authors' lifting as their inference script does it: one person, one joint at a time.
+
+    Each detected landmark reads the depth at its rounded pixel and is back-projected
+    with ``X = (u - cx) / fx · Z``, ``Y = (v - cy) / fy · Z`` in Python floats; there is
+    no hole filling and no input check (a hole lifts to the origin). This is the
+    per-frame speed figure :func:`rposelib.pose3d.lifting.lift` is held to
+    (:mod:`rposelib.benchmarks.lifting`), which does the window search, the person
+    median and the checks on top.
+
+    Args:
+        keypoints2d: (P, J, 3) u, v pixels, score (0 = not detected).
+        depth: (H, W) float32 metres.
+        camera: the depth camera.
+
+    Returns:
+        Per person, per joint ``[X, Y, Z]`` metres (``[0, 0, 0]`` for missed joints).
+    """
+    cx, cy, fx, fy = camera.cx, camera.cy, camera.fx, camera.fy
+    H, W = depth.shape
+    people = []
+    for person in keypoints2d:
+        joints = []
+        for u, v, score in person:
+            x, y = int(round(float(u))), int(round(float(v)))
+            if score > 0 and 0 <= x < W and 0 <= y < H:
+                z = float(depth[y, x])
+                joints.append([(x - cx) / fx * z, (y - cy) / fy * z, z])
+            else:
+                joints.append([0.0, 0.0, 0.0])
+        people.append(joints)
+    return people
 
 
 def lift_reference(
@@ -37,11 +73,14 @@ def lift_reference(
     *,
     window: int = 5,
     max_window: int = 21,
+    max_gap: float | None = None,
 ) -> LiftResult:
     """Per-person, per-joint Python loop version of :func:`lift` (pixel windows only).
 
     Slow on purpose: it is the readable reference the vectorised code is
-    tested and benchmarked against.
+    tested and benchmarked against. With ``max_gap`` (metres) a reading farther
+    than that from the person's median direct reading is a hole, in the direct
+    readings (the median is then taken again without them) and in the windows.
     """
     kp = np.asarray(keypoints2d, dtype=np.float64)
     d = np.asarray(depth)
@@ -55,15 +94,29 @@ def lift_reference(
     src = np.zeros((P, J), np.int8)
     for p in range(P):
         zp = [0.0] * J
+        pix = [(0, 0)] * J
         for j in range(J):
             if not det[p, j]:
                 continue
-            u, v = kp[p, j, 0], kp[p, j, 1]
-            ui, vi = int(np.rint(u)), int(np.rint(v))
+            ui, vi = int(np.rint(np.float32(kp[p, j, 0]))), int(np.rint(np.float32(kp[p, j, 1])))
+            pix[j] = (ui, vi)
             if 0 <= ui < W and 0 <= vi < H and d[vi, ui] > 0:
-                zp[j] = float(d[vi, ui])
+                zp[j] = d[vi, ui]
                 src[p, j] = 1
+        med = None  # the person's median direct reading (max_gap only)
+        if max_gap is not None:
+            direct = [zp[j] for j in range(J) if zp[j] > 0]
+            if direct:
+                m = np.float32(np.median(np.asarray(direct, np.float32)))
+                for j in range(J):
+                    if zp[j] > 0 and abs(zp[j] - m) > np.float32(max_gap):
+                        zp[j], src[p, j] = 0.0, 0
+                kept = [zp[j] for j in range(J) if zp[j] > 0]
+                med = np.float32(np.median(np.asarray(kept, np.float32))) if kept else None
+        for j in range(J):
+            if not det[p, j] or zp[j] > 0:
                 continue
+            ui, vi = pix[j]
             r0 = window // 2
             step = 0
             while True:
@@ -72,7 +125,10 @@ def lift_reference(
                     float(d[y, x])
                     for y in range(vi - r, vi + r + 1)
                     for x in range(ui - r, ui + r + 1)
-                    if 0 <= y < H and 0 <= x < W and d[y, x] > 0
+                    if 0 <= y < H
+                    and 0 <= x < W
+                    and d[y, x] > 0
+                    and (med is None or abs(d[y, x] - med) <= np.float32(max_gap))
                 ]
                 if vals:
                     zp[j] = sum(vals) / len(vals)
@@ -81,14 +137,14 @@ def lift_reference(
                 if r >= max_window // 2:
                     break
                 step += 1
-        have = [zp[j] for j in range(J) if zp[j] > 0]
-        med = float(np.median(have)) if have else 0.0
+        have = [np.float32(zp[j]) for j in range(J) if zp[j] > 0]
+        med_all = float(np.median(np.asarray(have, np.float32))) if have else 0.0
         for j in range(J):
             if not det[p, j]:
                 continue
             if zp[j] <= 0:
-                if med > 0:
-                    zp[j] = med
+                if med_all > 0:
+                    zp[j] = med_all
                     src[p, j] = 4
                 else:
                     failed[p, j] = True

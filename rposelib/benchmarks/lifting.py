@@ -18,7 +18,12 @@ import time
 import numpy as np
 
 from rposelib import skeleton as sk
-from rposelib.benchmarks.baselines import lift_people_reference, lift_reference, recover_reference
+from rposelib.benchmarks.baselines import (
+    lift_official_loop,
+    lift_people_reference,
+    lift_reference,
+    recover_reference,
+)
 from rposelib.camera import ITOP_XTION
 from rposelib.pose3d.lifting import lift
 from rposelib.pose3d.people import lift_people
@@ -28,6 +33,10 @@ CAM = ITOP_XTION
 J = sk.NUM_JOINTS
 TARGET_PEOPLE_PER_S = 100_000
 TARGET_FRAME_MS = 0.5
+#: issue 20: lifting one frame at least as fast as the authors' per-joint loop
+#: (:func:`rposelib.benchmarks.baselines.lift_official_loop`, no hole filling), measured
+#: in the same run on the same frames of 4 people
+TARGET_LIFT_VS_OFFICIAL = 1.0
 #: joints that may be missed (the trunk stays, so every person is accepted)
 MISSABLE = np.array(
     [sk.HEAD, sk.L_ELBOW, sk.R_ELBOW, sk.L_HAND, sk.R_HAND, sk.L_KNEE, sk.R_KNEE]
@@ -204,6 +213,21 @@ def run(quick: bool = False) -> str:
             "",
         )
     )
+
+    # lift only, one frame of 4 people: people/s per frame against the authors' loop
+    t_off, _ = per_call(lambda k, d: lift_official_loop(k, d, CAM), reps)
+    for label, kw in (("plain", {}), ("max_gap 0.5 m", {"max_gap": 0.5})):
+        t_one, _ = per_call(lambda k, d, kw=kw: lift(k, d, CAM, **kw), reps)
+        rows.append(
+            (
+                f"lift only, one frame of 4 people, {label} (vs the authors' loop)",
+                f"{4 / t_one:,.0f} people/s",
+                f"{4 / t_off:,.0f} people/s",
+                f"{t_off / t_one:,.2f}x",
+                f">= {TARGET_LIFT_VS_OFFICIAL:g}x",
+                "yes" if t_off / t_one >= TARGET_LIFT_VS_OFFICIAL else "NO",
+            )
+        )
 
     head = ("case", "vectorised", "per-person loop", "speed-up", "target", "met")
     lines = [

@@ -25,27 +25,29 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 
-from rposelib.datasets.shards import load_tiny
-from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, source_for
-from rposelib.pose3d.prior import shipped_prior
-from rposelib.pose3d.train import evaluate_lifted_set
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from rposelib.config import BUILD_DIR, DATA_DIR
-from rposelib.pose3d.regressor import (  # noqa: E402
+from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.regressors import lift_options_of
+from rposelib.experiments.synthetic import SPLIT_SEEDS, synth_lifted_sets
+from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, source_for
+from rposelib.pose3d.prior import LimbPrior, shipped_prior
+from rposelib.pose3d.regressor import (
+    SHIPPED_DIR,
+    VARIANTS,
     build_regressor,
     count_parameters,
     fast_regressor,
     load_regressor,
+    load_variants,
 )
+from rposelib.pose3d.train import evaluate_lifted_set
 from rposelib.skeleton import NUM_JOINTS
 
 warnings.filterwarnings("ignore", message=".*quantiz.*")
@@ -160,6 +162,68 @@ def accuracy_rows(quick: bool) -> tuple[str, list[tuple[str, float, float]]]:
     ), rows
 
 
+def shipped_accuracy(
+    presets: tuple[str, ...] = ("itop", "panoptic"), n_test: int = 300, seed: int = 0
+) -> str:
+    """R-Pose mAP@10cm of every shipped regressor, float32 vs int8 hidden layers.
+
+    The same test stream, 2D source, prior and lifting options as ``rpose evaluate
+    --checkpoints data/regressor --preset P --n-test N`` (its pair cache is shared), so
+    the float32 column reproduces that command's table.
+
+    Args:
+        presets: synthetic presets (``data/regressor/<preset>_<variant>.pt``).
+        n_test: synthetic test frames per preset.
+        seed: seed of the test stream (as in training).
+
+    Returns:
+        A markdown table: preset, variant, mAP and mMPJPE (cm) for the plain model,
+        the folded float32 model and the int8 one, and the int8 mAP loss.
+    """
+    lines = [
+        f"### Shipped regressors, float32 vs int8 (synthetic test, {n_test} frames, "
+        f"seed {seed + SPLIT_SEEDS['test']})",
+        "",
+        "| preset | variant | mAP plain fp32 | mAP folded fp32 | mAP int8 | int8 mAP loss | "
+        "mMPJPE fp32 cm | mMPJPE int8 cm | max abs diff int8 (mm) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for preset in presets:
+        models, infos = load_variants(SHIPPED_DIR, preset)
+        if not models:
+            lines.append(f"| {preset} | (no shipped regressors) | | | | | | | |")
+            continue
+        prior = LimbPrior.load(DATA_DIR / "prior" / f"{preset}_synth.npz")
+        source = source_for(next(iter(infos.values())), seed=seed)
+        modes = tuple(sorted({VARIANTS[v]["lifting"] for v in models}))
+        sets = synth_lifted_sets(
+            preset,
+            n_test,
+            seed + SPLIT_SEEDS["test"],
+            source,
+            prior,
+            modes=modes,
+            cache_dir=BUILD_DIR / "pairs",
+            lift_options=lift_options_of(infos),
+        )
+        for variant, model in models.items():
+            ls = sets[VARIANTS[variant]["lifting"]]
+            conf = ls.conf if model.config.channels == 4 else None
+            plain = model.predict(ls.lifted, conf)
+            p32 = fast_regressor(model).predict(ls.lifted, conf)
+            p8 = fast_regressor(model, int8=True).predict(ls.lifted, conf)
+            t_plain = evaluate_lifted_set(ls, plain)[0]
+            t32 = evaluate_lifted_set(ls, p32)[0]
+            t8 = evaluate_lifted_set(ls, p8)[0]
+            diff = float(np.abs(p8 - p32).max(initial=0.0)) * 1e3
+            lines.append(
+                f"| {preset} | {variant} | {t_plain.mAP:.2f} | {t32.mAP:.2f} | {t8.mAP:.2f} | "
+                f"{t32.mAP - t8.mAP:+.2f} | {t32.mMPJPE:.2f} | {t8.mMPJPE:.2f} | {diff:.1f} |"
+            )
+            print(lines[-1], flush=True)
+    return "\n".join(lines) + "\n"
+
+
 def run(quick: bool = False) -> str:
     """Run the benchmark; returns the tables as markdown text."""
     torch.manual_seed(0)
@@ -218,7 +282,17 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short timings (smoke)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    ap.add_argument(
+        "--shipped-accuracy",
+        type=int,
+        metavar="N_TEST",
+        default=None,
+        help="only the fp32 vs int8 mAP of every shipped regressor on N_TEST synthetic frames",
+    )
     a = ap.parse_args()
     if a.threads:
         torch.set_num_threads(a.threads)
-    print(run(quick=a.quick))
+    if a.shipped_accuracy:
+        print(shipped_accuracy(n_test=a.shipped_accuracy))
+    else:
+        print(run(quick=a.quick))

@@ -208,19 +208,41 @@ class LiftResult:
 # --------------------------------------------------------------------------------------
 # input checks
 # --------------------------------------------------------------------------------------
-def _check_keypoints(keypoints2d: np.ndarray) -> np.ndarray:
+# Every check is O(1) or touches only what lifting reads: the keypoints and the depth
+# pixels under the landmarks and in their search windows (a min/max over a whole
+# 320x240 frame cost more than lifting the frame's people).
+_DEPTH_VALUES_MSG = (
+    "depth contains NaN, inf or negative values at the pixels read; expected metres >= 0 "
+    "(0 = no reading); clean it with rposelib.frames.sanitize_depth"
+)
+
+
+def _check_keypoints(keypoints2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Checked keypoints, the detected mask and the (P, J, 2) pixels (0 where missed).
+
+    Fast path: two sums (NaN or inf in either sends the call to the exact checks,
+    which raise on NaN scores and on non-finite pixels of detected landmarks).
+    """
     kp = np.asarray(keypoints2d)
     if kp.ndim != 3 or kp.shape[-1] != 3:
         raise ShapeError(f"keypoints2d has {describe_array(kp)}, expected (P, J, 3) = u, v, score")
-    if not np.issubdtype(kp.dtype, np.number):
+    if kp.dtype.kind not in "fiu":
         raise ShapeError(f"keypoints2d has dtype {kp.dtype}, expected float32 (u, v, score)")
     score = kp[..., 2]
+    det = score > 0
+    uv = np.where(det[..., None], kp[..., :2], 0.0)
+    if kp.dtype.kind == "f" and not math.isfinite(float(score.sum()) + float(uv.sum())):
+        _check_keypoints_exactly(kp, score, det)
+    return kp, det, uv
+
+
+def _check_keypoints_exactly(kp: np.ndarray, score: np.ndarray, det: np.ndarray) -> None:
+    """Raise on NaN scores or non-finite pixels of detected landmarks (the slow path)."""
     if np.isnan(score).any():
         raise ValueRangeError(
             f"keypoints2d scores contain {int(np.isnan(score).sum())} NaN value(s); "
             "expected scores in [0, 1] (0 = not detected)"
         )
-    det = score > 0
     uv_bad = det & ~(np.isfinite(kp[..., 0]) & np.isfinite(kp[..., 1]))
     if uv_bad.any():
         p, j = np.argwhere(uv_bad)[0]
@@ -229,12 +251,21 @@ def _check_keypoints(keypoints2d: np.ndarray) -> np.ndarray:
             f"or inf pixel coordinates, e.g. person {p} joint {j}; expected finite (u, v) "
             "pixels for detected landmarks (set score = 0 for missed ones)"
         )
-    return kp
+
+
+def _check_read_depth(values: np.ndarray) -> None:
+    """Raise if depth values read from the frame are NaN, inf or negative."""
+    if values.size and not (
+        np.minimum.reduce(values, axis=None) >= 0 and np.maximum.reduce(values, axis=None) < np.inf
+    ):  # NaN fails both comparisons
+        raise ValueRangeError(_DEPTH_VALUES_MSG)
 
 
 def _check_depth(
     depth: np.ndarray, camera: Camera, frame_index: np.ndarray | None, num_people: int
 ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Shape and dtype of the depth (O(1)) and the frame index; the values are checked
+    where they are read (:func:`_check_read_depth`)."""
     d = np.asarray(depth)
     if d.ndim not in (2, 3):
         raise ShapeError(
@@ -244,13 +275,8 @@ def _check_depth(
         raise ShapeError(
             f"depth has shape {d.shape}, but camera {camera.name!r} expects (H, W) = {camera.shape}"
         )
-    if not np.issubdtype(d.dtype, np.floating):
+    if d.dtype.kind != "f":
         raise ShapeError(f"depth has dtype {d.dtype}, expected float32 metres (0 = no reading)")
-    if d.size and not (d.min() >= 0 and d.max() < np.inf):  # NaN fails both comparisons
-        raise ValueRangeError(
-            "depth contains NaN, inf or negative values; expected metres >= 0 (0 = no "
-            "reading); clean it with rposelib.frames.sanitize_depth"
-        )
     fi = None
     if d.ndim == 3:
         if frame_index is None:
@@ -284,15 +310,47 @@ def _check_depth(
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-wise median of ``values[mask]``: (P,) values and (P,) bool 'has any'."""
+    """Row-wise median of ``values[mask]``: (P,) values and (P,) bool 'has any'.
+
+    Args:
+        values: (P, J) float.
+        mask: (P, J) bool.
+
+    Returns:
+        (P,) medians in ``values``' dtype (0 for rows without a masked value), (P,) bool.
+    """
+    P, J = values.shape
     n = mask.sum(axis=1)
-    s = np.sort(np.where(mask, values, np.inf), axis=1)
-    lo = np.maximum((n - 1) // 2, 0)
-    hi = np.maximum(n // 2, 0)
-    rows = np.arange(values.shape[0])
-    med = 0.5 * (s[rows, lo] + s[rows, hi])
+    s = np.where(mask, values, np.inf)
+    s.sort(axis=1)
+    # the two middle ranks of n sorted values, as flat indices of s: (P, 2)
+    mid = s.reshape(-1).take(_row_starts(P, J) + _median_ranks(J)[n])
     has = n > 0
-    return np.where(has, med, 0.0), has
+    return np.where(has, 0.5 * (mid[:, 0] + mid[:, 1]), 0.0), has
+
+
+_RANKS: dict[int, np.ndarray] = {}
+_STARTS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _median_ranks(J: int) -> np.ndarray:
+    """(J+1, 2) int64: the two middle ranks ``((n-1)//2, n//2)`` of n values (0 for n = 0)."""
+    r = _RANKS.get(J)
+    if r is None:
+        n = np.arange(J + 1)
+        r = _RANKS[J] = np.stack([np.maximum(n - 1, 0) // 2, n // 2], axis=1)
+    return r
+
+
+def _row_starts(P: int, J: int) -> np.ndarray:
+    """(P, 1) int64 flat index of the first element of each row of a (P, J) array."""
+    key = (P, J)
+    r = _STARTS.get(key)
+    if r is None:
+        r = np.arange(0, P * J, J)[:, None]
+        if P <= 64:  # one frame's people: cached (batches vary in size)
+            _STARTS[key] = r
+    return r
 
 
 # --------------------------------------------------------------------------------------
@@ -339,10 +397,12 @@ def lift(
 
     Raises:
         ShapeError: wrong shapes or dtypes.
-        ValueRangeError: NaN scores, NaN pixels for detected landmarks, NaN or
-            negative depth, bad window sizes.
+        ValueRangeError: NaN scores, NaN pixels for detected landmarks, NaN, inf
+            or negative depth at a pixel that is read (under a landmark or in
+            its search window; the rest of the frame is not scanned), bad
+            window sizes.
     """
-    kp = _check_keypoints(keypoints2d)
+    kp, det, uv = _check_keypoints(keypoints2d)
     P, J = kp.shape[:2]
     d, fi = _check_depth(depth, camera, frame_index, P)
     if not (isinstance(window, (int, np.integer)) and window >= 1):
@@ -358,93 +418,38 @@ def lift(
 
     H, W = camera.shape
     flat = d.reshape(-1)
-    det = kp[..., 2] > 0
-    u = np.where(det, kp[..., 0], 0.0)
-    v = np.where(det, kp[..., 1], 0.0)
-    ui = np.rint(u).astype(np.int64)
-    vi = np.rint(v).astype(np.int64)
+    uvi = np.rint(uv).astype(np.int64)  # (P, J, 2) the pixel read, (u, v)
     # unsigned view: negative indices become huge, so one comparison tests both ends
-    inside = det & (ui.view(np.uint64) < W) & (vi.view(np.uint64) < H)
-    lin = np.where(inside, vi * W + ui, 0)
+    inside = np.logical_and.reduce(uvi.view(np.uint64) < _consts(W, H)[0], axis=2)
+    inside &= det
+    lin = uvi @ _consts(W, H)[1]  # v * W + u
+    lin *= inside  # pixels outside the image read pixel 0 and are masked below
+    frame_base = None
     if fi is not None:
-        lin += fi[:, None] * (H * W)
-    z = np.where(inside, flat.take(lin), 0.0)
+        frame_base = fi * (H * W)
+        lin += frame_base[:, None]
+    z = flat.take(lin)
+    _check_read_depth(z)
+    z *= inside
     have = z > 0
-    source = have.astype(np.int8)
 
     person_med = person_has = None
     if max_gap is not None:
         person_med, person_has = _masked_median(z, have)
-        far = have & (np.abs(z - person_med[:, None]) > max_gap)
+        far = np.abs(z - person_med[:, None]) > max_gap
+        far &= have
         if far.any():
-            z = np.where(far, 0.0, z)
-            have &= ~far
-            source[far] = 0
+            z[far] = 0.0
+            have ^= far
             person_med, person_has = _masked_median(z, have)
+    source = have.astype(np.int8)
 
-    need = det & ~have
+    need = det > have  # detected without depth (have implies det)
     if need.any():
-        radii0 = np.full((P, J), window // 2, dtype=np.int64)
-        if window_metres is not None:
-            if person_med is None:
-                person_med, person_has = _masked_median(z, have)
-            side = np.where(
-                person_has, window_metres * camera.fx / np.maximum(person_med, 1e-6), window
-            )
-            side = np.minimum(np.maximum(np.rint(side), 3), max_window).astype(np.int64)
-            radii0 = np.broadcast_to((side // 2)[:, None], (P, J)).copy()
-        rmax = max_window // 2
-        pj = np.nonzero(need)
-        gap = None
-        if max_gap is not None:
-            gap = (person_med[pj[0]], person_has[pj[0]], max_gap)
-        if pj[0].size <= _ONE_SHOT_MAX:
-            # few landmarks (one frame): every window size from one gather
-            zs, step = _window_search(
-                flat,
-                (H, W),
-                None if fi is None else fi[pj[0]],
-                vi[pj],
-                ui[pj],
-                radii0[pj],
-                rmax,
-                gap,
-            )
-            ok = step >= 0
-            if ok.any():
-                sel = (pj[0][ok], pj[1][ok])
-                z[sel] = zs[ok]
-                source[sel] = np.where(step[ok] == 0, 2, 3)
-                need[sel] = False
-        else:
-            # many landmarks (batches): widen step by step, only for those still missing
-            step = 0
-            while True:
-                pj = np.nonzero(need)
-                if pj[0].size == 0:
-                    break
-                r = radii0[pj] if step == 0 else np.maximum(radii0[pj], 1) * (2**step)
-                r = np.minimum(r, rmax)
-                zs = _window_mean(
-                    flat,
-                    (H, W),
-                    None if fi is None else fi[pj[0]],
-                    vi[pj],
-                    ui[pj],
-                    r,
-                    window_metres is not None,
-                    None if max_gap is None else (person_med[pj[0]], person_has[pj[0]], max_gap),
-                )
-                ok = zs > 0
-                if ok.any():
-                    sel = (pj[0][ok], pj[1][ok])
-                    z[sel] = zs[ok]
-                    source[sel] = 2 if step == 0 else 3
-                    need[sel] = False
-                if int(r.min(initial=rmax)) >= rmax:
-                    break
-                step += 1
-
+        _search_windows(
+            z, source, need, flat, (H, W), frame_base, uvi, camera, window, max_window,
+            window_metres, max_gap, person_med, person_has,
+        )  # fmt: skip
         if need.any():
             med_all, has_all = _masked_median(z, z > 0)
             fill = need & has_all[:, None]
@@ -452,141 +457,223 @@ def lift(
             source[fill] = 4
             need &= ~fill
 
-    failed = need  # detected, still without depth
-    ok = det & ~failed
-    zf = np.where(ok, z, 0.0)
+    # need: detected, still without depth (failed)
+    ok = det > need
+    zf = z * ok
     points = np.empty((P, J, 3), np.float32)
-    points[..., 0] = zf * (u - camera.cx) / camera.fx
-    points[..., 1] = zf * (v - camera.cy) / camera.fy
+    # x = Z (u - cx) / fx, y = Z (v - cy) / fy, in the dtypes of the scalar formula
+    xy = zf[..., None] * (uv - _camera_consts(camera, uv.dtype)[0])
+    points[..., :2] = xy / _camera_consts(camera, xy.dtype)[1]
     points[..., 2] = zf
-    depth_recovered = det & ~failed & (source >= 2)
     return LiftResult(
         points=points,
         detected=det,
-        depth_recovered=depth_recovered,
-        depth_failed=failed,
-        depth=zf.astype(np.float32),
-        depth_source=np.where(det, source, 0).astype(np.int8),
+        depth_recovered=ok & (source >= 2),
+        depth_failed=need,
+        depth=zf.astype(np.float32, copy=False),
+        depth_source=source,
     )
 
 
-#: Up to this many landmarks without depth, :func:`_window_search` evaluates every
-#: window size from one gather (low latency for a frame); more use the stepwise widening.
-_ONE_SHOT_MAX = 256
+_CONSTS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+_CAMERA_CONSTS: dict[tuple[float, float, float, float, str], tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _window_search(
+def _consts(W: int, H: int) -> tuple[np.ndarray, np.ndarray]:
+    """(2,) uint64 ``(W, H)`` bounds and (2,) int64 ``(1, W)`` strides of a (u, v) pixel."""
+    c = _CONSTS.get((W, H))
+    if c is None:
+        c = _CONSTS[(W, H)] = (np.array([W, H], np.uint64), np.array([1, W], np.int64))
+    return c
+
+
+def _camera_consts(camera: Camera, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """(2,) ``(cx, cy)`` and ``(fx, fy)`` in ``dtype`` (as a Python float meets that dtype)."""
+    key = (camera.cx, camera.cy, camera.fx, camera.fy, np.dtype(dtype).str)
+    c = _CAMERA_CONSTS.get(key)
+    if c is None:
+        c = _CAMERA_CONSTS[key] = (
+            np.array([camera.cx, camera.cy], dtype),
+            np.array([camera.fx, camera.fy], dtype),
+        )
+    return c
+
+
+def _search_windows(
+    z: np.ndarray,
+    source: np.ndarray,
+    need: np.ndarray,
     flat: np.ndarray,
     shape: tuple[int, int],
-    frames: np.ndarray | None,
-    v: np.ndarray,
-    u: np.ndarray,
-    radius0: np.ndarray,
-    rmax: int,
-    gap: tuple[np.ndarray, np.ndarray, float] | None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The whole widening sequence at once for M landmarks.
+    frame_base: np.ndarray | None,
+    uvi: np.ndarray,
+    camera: Camera,
+    window: int,
+    max_window: int,
+    window_metres: float | None,
+    max_gap: float | None,
+    person_med: np.ndarray | None,
+    person_has: np.ndarray | None,
+) -> None:
+    """Steps 1 and 2 of the missing-depth recovery, in place on ``z``, ``source``, ``need``.
 
-    Gathers the largest window (half-side ``rmax``) once, sums valid depths and
-    counts per Chebyshev ring, and reads the mean of every window of the
-    sequence ``r0, max(r0, 1)·2, max(r0, 1)·4, ... , rmax`` from the cumulative
-    ring sums. Same result as :func:`_window_mean` step by step.
+    Widens the window step by step (half-sides ``r0, max(r0, 1)·2, max(r0, 1)·4, ...,
+    max_window // 2``), each step only for the landmarks still without depth; most
+    holes are filled by the first, smallest window.
 
-    Returns:
-        depth: (M,) float64 metres (0 where none was found).
-        step: (M,) int, the step of the sequence that found it (0 = first
-            window), -1 where no window held a valid reading.
+    Args:
+        z: (P, J) depth, metres (0 = none); filled where a window finds a depth.
+        source: (P, J) int8 depth source codes; 2 (first window) or 3 (widened).
+        need: (P, J) bool, detected without depth; cleared where filled.
+        flat: the raveled depth, (H·W,) or (F·H·W,).
+        shape: (H, W).
+        frame_base: (P,) int64 offset of each person's frame in ``flat``, or None.
+        uvi: (P, J, 2) int64 pixel (u, v) of each landmark.
+        camera, window, max_window, window_metres, max_gap: as in :func:`lift`.
+        person_med, person_has: (P,) the person's median direct depth and whether
+            it has one (computed here if ``window_metres`` needs them).
     """
-    H, W = shape
-    M = v.size
-    R = int(rmax)
-    off = np.arange(-R, R + 1)
-    vv = v[:, None] + off
-    uu = u[:, None] + off
-    vok = vv.view(np.uint64) < H
-    uok = uu.view(np.uint64) < W
-    lin = np.where(vok, vv, 0)[:, :, None] * W + np.where(uok, uu, 0)[:, None, :]
-    if frames is not None:
-        lin += frames[:, None, None] * (H * W)
-    vals = flat.take(lin)  # (M, S, S)
-    good = vok[:, :, None] & uok[:, None, :] & (vals > 0)
-    if gap is not None:
-        med, has, g = gap
-        good &= ~has[:, None, None] | (np.abs(vals - med[:, None, None]) <= g)
-    ring = _ring_onehot(R)  # (S*S, R+1)
-    S2 = (2 * R + 1) ** 2
-    # einsum, not a BLAS matmul: tiny products, and BLAS threads stall on a busy machine
-    cnt = np.cumsum(np.einsum("ms,sr->mr", good.reshape(M, S2).astype(np.float64), ring), axis=1)
-    tot = np.cumsum(
-        np.einsum("ms,sr->mr", np.where(good, vals, 0.0).reshape(M, S2).astype(np.float64), ring),
-        axis=1,
-    )
-    # the radius of every step of the sequence (M, K); steps after rmax was reached are invalid
-    K = 2 + max(int(np.ceil(np.log2(max(R, 1)))), 0)
-    base = np.maximum(radius0, 1)[:, None] * (2 ** np.arange(K))[None, :]
-    radii = np.minimum(np.concatenate([radius0[:, None], base[:, 1:]], axis=1), R)
-    valid = np.ones((M, K), bool)
-    valid[:, 1:] = radii[:, :-1] < R
-    rows = np.arange(M)[:, None]
-    found = valid & (cnt[rows, radii] > 0)
-    first = np.argmax(found, axis=1)
-    any_found = found.any(axis=1)
-    r_hit = radii[np.arange(M), first]
-    z = np.where(any_found, tot[np.arange(M), r_hit] / np.maximum(cnt[np.arange(M), r_hit], 1), 0.0)
-    return z, np.where(any_found, first, -1)
+    P, J = need.shape
+    rmax = max_window // 2
+    if window_metres is not None and person_med is None:
+        person_med, person_has = _masked_median(z, z > 0)
+    idx = need.reshape(-1).nonzero()[0]  # flat (p * J + j) of the landmarks without depth
+    rows = idx // J
+    vu = uvi.reshape(-1, 2).take(idx, axis=0)  # (M, 2) u, v
+    if window_metres is not None:
+        side = np.where(
+            person_has, window_metres * camera.fx / np.maximum(person_med, 1e-6), window
+        )
+        side = np.minimum(np.maximum(np.rint(side), 3), max_window).astype(np.int64)
+        radius0: np.ndarray | int = (side // 2)[rows]
+    else:
+        radius0 = int(window) // 2
+    base = None if frame_base is None else frame_base[rows]
+    gap = None
+    if max_gap is not None:
+        gap = (person_med[rows], person_has[rows], max_gap)  # type: ignore[index]
+    zflat, sflat, nflat = z.reshape(-1), source.reshape(-1), need.reshape(-1)
+    step = 0
+    while idx.size:
+        if isinstance(radius0, int):
+            r: np.ndarray | int = min(radius0 if step == 0 else max(radius0, 1) * 2**step, rmax)
+        else:
+            r = np.minimum(radius0 if step == 0 else np.maximum(radius0, 1) * 2**step, rmax)
+        zs = _window_mean(flat, shape, base, vu, r, gap)
+        found = zs > 0
+        hit = idx[found]
+        zflat[hit] = zs[found]
+        sflat[hit] = 2 if step == 0 else 3
+        nflat[hit] = False
+        if (r if isinstance(r, int) else int(r.min(initial=rmax))) >= rmax:
+            break
+        step += 1
+        keep = ~found
+        idx, vu = idx[keep], vu[keep]
+        if not isinstance(radius0, int):
+            radius0 = radius0[keep]
+        if base is not None:
+            base = base[keep]
+        if gap is not None:
+            gap = (gap[0][keep], gap[1][keep], gap[2])
 
 
-_RING_CACHE: dict[int, np.ndarray] = {}
+_OFFSETS: dict[int, np.ndarray] = {}
 
 
-def _ring_onehot(R: int) -> np.ndarray:
-    """(S*S, R+1) float64: pixel of a (2R+1)^2 window -> its Chebyshev ring."""
-    if R not in _RING_CACHE:
-        off = np.abs(np.arange(-R, R + 1))
-        cheb = np.maximum(off[:, None], off[None, :]).reshape(-1)
-        _RING_CACHE[R] = (cheb[:, None] == np.arange(R + 1)[None, :]).astype(np.float64)
-    return _RING_CACHE[R]
+def _offsets(r: int) -> np.ndarray:
+    """(2r+1,) int64 ``-r ... r`` (cached)."""
+    off = _OFFSETS.get(r)
+    if off is None:
+        off = _OFFSETS[r] = np.arange(-r, r + 1)
+    return off
 
 
 def _window_mean(
     flat: np.ndarray,
     shape: tuple[int, int],
-    frames: np.ndarray | None,
-    v: np.ndarray,
-    u: np.ndarray,
-    radius: np.ndarray,
-    varying: bool,
+    base: np.ndarray | None,
+    vu: np.ndarray,
+    radius: np.ndarray | int,
     gap: tuple[np.ndarray, np.ndarray, float] | None,
 ) -> np.ndarray:
-    """Mean valid depth in square windows of half-side ``radius`` (M,) around (v, u) (M,).
+    """Mean valid depth in square windows of half-side ``radius`` around pixels ``vu``.
 
     Only the M landmarks that need it are gathered (M is small), so this costs
-    O(M · side²) instead of a full-frame filter. ``flat`` is the raveled depth
-    (H·W or F·H·W); ``varying`` says whether radii differ between landmarks.
-    Returns (M,) float64 metres, 0 where the window holds no valid reading.
+    O(M · side²) instead of a full-frame filter. The values read are checked
+    (:func:`_check_read_depth`).
+
+    Args:
+        flat: the raveled depth (H·W or F·H·W), metres.
+        shape: (H, W).
+        base: (M,) int64 offset of each landmark's frame in ``flat``, or None.
+        vu: (M, 2) int64 pixel (u, v) of the window centres.
+        radius: half-side in pixels, one int for all or (M,) int64.
+        gap: ``(median (M,), has median (M,) bool, max_gap metres)``: readings
+            farther than ``max_gap`` from the person's median are holes; or None.
+
+    Returns:
+        (M,) float64 metres, 0 where the window holds no valid reading.
     """
     H, W = shape
-    R = int(radius.max(initial=0))
-    off = np.arange(-R, R + 1)
-    vv = v[:, None] + off  # (M, S)
-    uu = u[:, None] + off
-    vok = vv.view(np.uint64) < H
-    uok = uu.view(np.uint64) < W
-    if varying:
-        inr = np.abs(off) <= radius[:, None]
-        vok &= inr
-        uok &= inr
-    lin = np.where(vok, vv, 0)[:, :, None] * W + np.where(uok, uu, 0)[:, None, :]
-    if frames is not None:
-        lin += frames[:, None, None] * (H * W)
-    vals = flat.take(lin)  # (M, S, S)
-    good = vok[:, :, None] & uok[:, None, :] & (vals > 0)
+    varying = not isinstance(radius, int)
+    R = int(radius.max(initial=0)) if varying else radius  # type: ignore[union-attr]
+    off = _offsets(R)
+    # (u - R, v - R) < (W - 2R, H - 2R) unsigned: every window lies inside the image
+    if (
+        not varying
+        and (W > 2 * R < H)
+        and ((vu - R).view(np.uint64) < _consts(W - 2 * R, H - 2 * R)[0]).all()
+    ):
+        # one gather with the window's flat offsets
+        centre = vu @ _consts(W, H)[1]
+        if base is not None:
+            centre += base
+        vals = flat.take(centre[:, None] + _flat_offsets(R, W))  # (M, S*S)
+        _check_read_depth(vals)
+        good = vals > 0
+    else:
+        vv = vu[:, 1:] + off  # (M, S)
+        uu = vu[:, :1] + off
+        vok = vv.view(np.uint64) < H
+        uok = uu.view(np.uint64) < W
+        if varying:
+            inr = np.abs(off) <= radius[:, None]  # type: ignore[index]
+            vok &= inr
+            uok &= inr
+        vv *= vok
+        vv *= W
+        uu *= uok
+        if base is not None:
+            vv += base[:, None]
+        lin = vv[:, :, None] + uu[:, None, :]  # outside pixels read pixel 0, masked below
+        M = vu.shape[0]
+        vals = flat.take(lin).reshape(M, -1)
+        _check_read_depth(vals)
+        good = vals > 0
+        good &= (vok[:, :, None] & uok[:, None, :]).reshape(M, -1)
     if gap is not None:
         med, has, g = gap
-        good &= ~has[:, None, None] | (np.abs(vals - med[:, None, None]) <= g)
-    n = good.sum(axis=(1, 2))
-    tot = np.where(good, vals, 0.0).sum(axis=(1, 2), dtype=np.float64)
-    return np.where(n > 0, tot / np.maximum(n, 1), 0.0)
+        dist = np.abs(vals - med[:, None])
+        # people without a median keep every reading: their threshold is +inf
+        limit = np.where(has, np.asarray(g, dist.dtype), np.asarray(np.inf, dist.dtype))
+        good &= dist <= limit[:, None]
+    n = good.sum(axis=1)
+    tot = (vals * good).sum(axis=1, dtype=np.float64)
+    return np.divide(tot, n, out=np.zeros(n.shape), where=n > 0)
+
+
+_FLAT_OFFSETS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _flat_offsets(r: int, W: int) -> np.ndarray:
+    """(S*S,) int64 flat offsets ``dv * W + du`` of a window of half-side r (cached)."""
+    key = (r, W)
+    off = _FLAT_OFFSETS.get(key)
+    if off is None:
+        d = np.arange(-r, r + 1)
+        off = _FLAT_OFFSETS[key] = (d[:, None] * W + d[None, :]).reshape(-1)
+    return off
 
 
 # --------------------------------------------------------------------------------------

@@ -328,7 +328,7 @@ class PoseRegressor(nn.Module):
             z = torch.cat([z, conf.to(z.dtype)[..., None]], dim=-1)
         return z
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict(
         self,
         lifted: np.ndarray | torch.Tensor,
@@ -336,6 +336,10 @@ class PoseRegressor(nn.Module):
         batch_size: int = 4096,
     ) -> np.ndarray:
         """Refine lifted poses (evaluation mode, no gradient).
+
+        The per-call work besides the forward is O(N): the shape checks, one finiteness
+        test and the (de)standardisation; a model already in evaluation mode is not
+        switched, and N <= ``batch_size`` poses take one pass without copies.
 
         Args:
             lifted: (N, J, 3) float metres, camera frame (no NaN).
@@ -349,24 +353,36 @@ class PoseRegressor(nn.Module):
         J = self.config.num_joints
         if x.ndim != 3 or x.shape[1:] != (J, 3):
             raise ShapeError(f"lifted has {describe_array(x)}, expected (N, {J}, 3) metres")
-        if not torch.isfinite(x).all():
+        if not bool(torch.isfinite(x).all()):
             raise ShapeError("lifted poses contain NaN/inf; fill missed joints before regressing")
         c = None if conf is None else torch.as_tensor(np.asarray(conf, dtype=np.float32))
         if c is not None and c.shape != x.shape[:2]:
             raise ShapeError(f"conf has {describe_array(c)}, expected {tuple(x.shape[:2])}")
-        was_training = self.training
-        self.eval()
-        outs = []
-        for s in range(0, x.shape[0], batch_size):
-            z = self.standardize(
-                x[s : s + batch_size], None if c is None else c[s : s + batch_size]
-            )
-            y = self(z) * self.out_std + self.out_mean
-            outs.append(y)
-        self.train(was_training)
-        if not outs:
+        if x.shape[0] == 0:
             return np.zeros((0, J, 3), dtype=np.float32)
-        return torch.cat(outs).numpy().astype(np.float32)
+        was_training = self.training
+        if was_training:
+            self.eval()
+        try:
+            if x.shape[0] <= batch_size:
+                y = self(self.standardize(x, c)) * self.out_std + self.out_mean
+            else:
+                y = torch.cat(
+                    [
+                        self(
+                            self.standardize(
+                                x[s : s + batch_size], None if c is None else c[s : s + batch_size]
+                            )
+                        )
+                        * self.out_std
+                        + self.out_mean
+                        for s in range(0, x.shape[0], batch_size)
+                    ]
+                )
+        finally:
+            if was_training:
+                self.train()
+        return y.numpy()
 
 
 def build_regressor(
