@@ -56,7 +56,13 @@ import numpy as np
 import torch.utils.data
 
 from rposelib.camera import ITOP_XTION, Camera
-from rposelib.datasets.files import log_report, new_report, note_skip
+from rposelib.datasets.files import (
+    check_depth_range,
+    check_joints_range,
+    log_report,
+    new_report,
+    note_skip,
+)
 from rposelib.errors import DataFormatError, describe_array
 from rposelib.frames import Frame, Person, sanitize_depth
 from rposelib.skeleton import NUM_JOINTS
@@ -114,37 +120,106 @@ def camera_to_world(xyz: np.ndarray) -> np.ndarray:
 
 
 def decode_ids(raw: np.ndarray, path: str | Path, key: str = "id") -> np.ndarray:
-    """Decode an ITOP ``id`` array (bytes such as ``b"00_00000"``) to a numpy str array."""
+    """Decode an ITOP ``id`` array (bytes such as ``b"00_00000"``) to a numpy str array.
+
+    Raises:
+        DataFormatError: not a flat array of strings, or an id that is not ASCII
+            (the message names the row).
+    """
     arr = np.asarray(raw)
     if arr.ndim != 1:
         raise DataFormatError(f"{path} [{key}]: has {describe_array(arr)}, expected (N,) ids")
-    if arr.dtype.kind == "S":
-        return np.char.decode(arr, "ascii")
     if arr.dtype.kind == "U":
         return arr
-    if arr.dtype.kind == "O":
-        return np.asarray([v.decode("ascii") if isinstance(v, bytes) else str(v) for v in arr])
-    raise DataFormatError(
-        f"{path} [{key}]: has dtype {arr.dtype}, expected byte strings like b'00_00000'"
-    )
+    if arr.dtype.kind not in "SO":
+        raise DataFormatError(
+            f"{path} [{key}]: has dtype {arr.dtype}, expected byte strings like b'00_00000'"
+        )
+    out = []
+    for row, v in enumerate(arr):
+        if isinstance(v, bytes):
+            try:
+                v = v.decode("ascii")
+            except UnicodeDecodeError:
+                raise DataFormatError(
+                    f"{path} [{key}][{row}]: id {v[:20]!r} is not ASCII; expected ids like "
+                    "b'00_00000' (person_frame)"
+                ) from None
+        elif not isinstance(v, str):
+            raise DataFormatError(
+                f"{path} [{key}][{row}]: is a {type(v).__name__}, expected a byte string id"
+            )
+        out.append(v)
+    return np.asarray(out, dtype=str) if out else np.zeros(0, dtype="U8")
+
+
+#: What reading a damaged HDF5 file raises inside h5py.
+_H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError)
+
+
+def _read(f: Any, key: str, path: Path, index: Any = (), what: str = "") -> np.ndarray:
+    """``f[key][index]`` as an array; any h5py failure becomes a DataFormatError naming it."""
+    at = "" if index == () else f"[{index}]"
+    try:
+        return np.asarray(f[key][index])
+    except _H5_ERRORS as exc:
+        raise DataFormatError(
+            f"{path} [{key}]{at}: cannot be read ({type(exc).__name__}: {exc}); the HDF5 file "
+            f"is damaged (corrupt chunk or B-tree){what}"
+        ) from None
 
 
 def _open_h5(path: Path, keys: tuple[str, ...]):
-
     if not path.is_file():
         raise DataFormatError(f"{path}: no such file (expected an ITOP .h5 file)")
     try:
         f = h5py.File(path, "r")
-    except OSError as exc:
-        raise DataFormatError(f"{path}: not a readable HDF5 file ({exc})") from exc
-    missing = [k for k in keys if k not in f]
-    if missing:
-        found = sorted(f.keys())
+    except _H5_ERRORS as exc:
+        raise DataFormatError(f"{path}: not a readable HDF5 file ({exc})") from None
+    try:
+        _check_keys(f, path, keys)
+    except BaseException:
         f.close()
+        raise
+    return f
+
+
+def _check_keys(f: Any, path: Path, keys: tuple[str, ...]) -> None:
+    try:
+        found = sorted(f.keys())
+    except _H5_ERRORS as exc:
+        raise DataFormatError(
+            f"{path}: cannot list its keys ({type(exc).__name__}: {exc}); the HDF5 file is damaged"
+        ) from None
+    missing = [k for k in keys if k not in found]
+    if missing:
         raise DataFormatError(
             f"{path}: missing key(s) {missing}; expected {list(keys)}, found {found}"
         )
-    return f
+    for k in keys:
+        try:
+            link = f.get(k, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                raise DataFormatError(
+                    f"{path} [{k}]: is an external link to {link.filename}:{link.path}; expected "
+                    "the data stored in this file"
+                )
+            obj = f.get(k)
+        except DataFormatError:
+            raise
+        except _H5_ERRORS as exc:
+            raise DataFormatError(
+                f"{path} [{k}]: cannot be opened ({type(exc).__name__}: {exc}); a damaged or "
+                "dangling link"
+            ) from None
+        if obj is None:
+            raise DataFormatError(
+                f"{path} [{k}]: is a dangling link (it points at nothing); expected a dataset"
+            )
+        if not isinstance(obj, h5py.Dataset):
+            raise DataFormatError(
+                f"{path} [{k}]: is a {type(obj).__name__} (e.g. a group); expected a dataset"
+            )
 
 
 def _check_shape(ds: Any, shape: tuple[int, ...], path: Path, key: str, kinds: str, what: str):
@@ -172,6 +247,11 @@ class ITOPDataset(torch.utils.data.Dataset):
             False, invalid frames are kept with every joint marked not valid.
         camera: the intrinsics (default the Xtion preset).
         with_mask: read ``segmentation`` to fill ``Person.mask`` (``>= 0``).
+        verify: read every kept depth map (and segmentation) once at
+            construction, so a damaged chunk or a units error anywhere in the
+            file is reported before any work starts (costs one pass over the
+            file); by default nothing but the labels is read at construction
+            and each frame is checked when it is read.
 
     Each item is a Frame whose depth is (240, 320) float32 metres (from
     float16; NaN/negative set to 0 and counted) with one Person: joints3d
@@ -189,8 +269,14 @@ class ITOPDataset(torch.utils.data.Dataset):
         report: what was read, skipped and why (see :func:`files.new_report`).
 
     Raises:
-        DataFormatError: missing file or key, wrong shape or dtype, ids that
-            do not match between the two files, NaN coordinates in a kept frame.
+        DataFormatError: missing file or key, a key stored as a group or as a
+            dangling or external link, wrong shape or dtype, non-ASCII ids, ids
+            that do not match between the two files, NaN coordinates in a kept
+            frame, a damaged chunk (at construction, or when the frame is read:
+            the message names the file, key and row).
+        UnitsError: joints or depth outside what a depth sensor sees (labels
+            beyond 20 m or a person taller than 2.5 m; depth beyond 20 m): the
+            file holds millimetres where ITOP has metres.
     """
 
     def __init__(
@@ -201,6 +287,7 @@ class ITOPDataset(torch.utils.data.Dataset):
         valid_only: bool = True,
         camera: Camera = ITOP_XTION,
         with_mask: bool = True,
+        verify: bool = False,
     ) -> None:
         self.depth_path = Path(depth_h5)
         self.labels_path = Path(labels_h5)
@@ -211,6 +298,9 @@ class ITOPDataset(torch.utils.data.Dataset):
         self._handles: tuple[Any, Any] | None = None
         self._pid = -1
         self._load_labels()
+        if verify:
+            for i in range(len(self)):
+                self._frame(i)
 
     @classmethod
     def from_folder(
@@ -233,13 +323,13 @@ class ITOPDataset(torch.utils.data.Dataset):
         if data.dtype.kind != "f":
             raise DataFormatError(f"{dp} [data]: has dtype {data.dtype}, expected float16 metres")
         n_depth = int(data.shape[0])
-        dep_ids = decode_ids(fd["id"][()], dp)
+        dep_ids = decode_ids(_read(fd, "id", dp), dp)
         if len(dep_ids) != n_depth:
             raise DataFormatError(
                 f"{dp} [id]: has {len(dep_ids)} ids but [data] has {n_depth} frames; "
                 "expected one id per frame"
             )
-        lab_ids = decode_ids(fl["id"][()], lp)
+        lab_ids = decode_ids(_read(fl, "id", lp), lp)
         n = len(lab_ids)
         if n == 0 or n_depth == 0:
             raise DataFormatError(
@@ -275,7 +365,7 @@ class ITOPDataset(torch.utils.data.Dataset):
             )
         lab_to_dep = np.asarray([dep_pos[i] for i in lab_ids], dtype=np.int64)
 
-        is_valid = np.asarray(fl["is_valid"][()]).astype(bool)
+        is_valid = _read(fl, "is_valid", lp).astype(bool)
         self.report = new_report(
             f"{dp} + {lp}",
             dataset="itop",
@@ -298,7 +388,7 @@ class ITOPDataset(torch.utils.data.Dataset):
                 "frames with is_valid == 0 (noisy labels)", []
             ).append(str(lab_ids[k]))
 
-        world = np.asarray(fl["real_world_coordinates"][()], dtype=np.float32)
+        world = _read(fl, "real_world_coordinates", lp).astype(np.float32)
         nan_frames = np.flatnonzero(keep & ~np.all(np.isfinite(world), axis=(1, 2)))
         if nan_frames.size:
             k = int(nan_frames[0])
@@ -316,10 +406,14 @@ class ITOPDataset(torch.utils.data.Dataset):
         self.ids = lab_ids[self._lab_idx]
         self._is_valid = is_valid[self._lab_idx]
         self._joints3d = world_to_camera(world[self._lab_idx])
-        self._visible = np.asarray(fl["visible_joints"][()])[self._lab_idx].astype(bool)
-        self._image_coords = np.asarray(fl["image_coordinates"][()], dtype=np.float32)[
-            self._lab_idx
-        ]
+        check_joints_range(
+            world[self._lab_idx],
+            self._is_valid[:, None] & np.ones((1, J), bool),
+            f"{lp} [real_world_coordinates]",
+            units="metres (ITOP's unit)",
+        )
+        self._visible = _read(fl, "visible_joints", lp)[self._lab_idx].astype(bool)
+        self._image_coords = _read(fl, "image_coordinates", lp).astype(np.float32)[self._lab_idx]
         self._joints2d, self._joint_ok, self._reproj = self._project()
         n_bad_z = int((~self._joint_ok & self._is_valid[:, None]).sum())
         note_skip(self.report, "valid-frame joints with z <= 0 (marked not valid)", count=n_bad_z)
@@ -417,13 +511,18 @@ class ITOPDataset(torch.utils.data.Dataset):
     def _frame(self, i: int) -> Frame:
         fd, fl = self._files()
         k_lab, k_dep = int(self._lab_idx[i]), int(self._dep_idx[i])
-        depth, n_bad = sanitize_depth(np.asarray(fd["data"][k_dep], dtype=np.float32))
+        fid = str(self.ids[i])
+        raw = _read(fd, "data", self.depth_path, k_dep, f" (frame id {fid!r})")
+        depth, n_bad = sanitize_depth(raw.astype(np.float32))
+        check_depth_range(
+            depth, "m", f"{self.depth_path} [data][{k_dep}] (frame id {fid!r})", float_input=True
+        )
         if n_bad:
             self.report["depth_pixels_sanitized"] += n_bad
         mask = None
         if self.with_mask:
-            mask = np.asarray(fl["segmentation"][k_lab]) >= 0
-        fid = str(self.ids[i])
+            seg = _read(fl, "segmentation", self.labels_path, k_lab, f" (frame id {fid!r})")
+            mask = seg >= 0
         person_id = _person_id(fid)
         person = Person(
             joints3d=self._joints3d[i],
