@@ -108,8 +108,14 @@ import numpy as np
 import torch.utils.data
 
 from rposelib.camera import PANOPTIC_KINECT2, Camera
-from rposelib.datasets.files import log_report, new_report, note_skip, read_depth_file
-from rposelib.errors import DataFormatError, describe_array
+from rposelib.datasets.files import (
+    check_joints_range,
+    log_report,
+    new_report,
+    note_skip,
+    read_depth_file,
+)
+from rposelib.errors import DataFormatError, ValueRangeError, describe_array
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import JOINT_INDEX, NUM_JOINTS
 
@@ -219,14 +225,50 @@ def sequence_files(seq_dir: str | Path) -> dict[str, Path]:
     return out
 
 
+#: Largest JSON file the reader parses (bytes); Panoptic's are well under 10 MB.
+MAX_JSON_BYTES = 256 << 20
+
+
 def _load_json(path: Path) -> Any:
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise DataFormatError(f"{path}: cannot be read ({exc})") from None
+    if size > MAX_JSON_BYTES:
+        raise DataFormatError(
+            f"{path}: {size} bytes, more than a Panoptic JSON file holds "
+            f"({MAX_JSON_BYTES >> 20} MB at most); refused before parsing"
+        )
     try:
         with open(path, encoding="utf-8") as f:
             return json.load(f)
     except FileNotFoundError:
         raise DataFormatError(f"{path}: no such file") from None
+    except RecursionError:
+        raise DataFormatError(
+            f"{path}: not valid Panoptic JSON (nested too deeply to parse); expected the "
+            "toolbox's flat objects and lists"
+        ) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataFormatError(f"{path}: not valid JSON ({exc})") from exc
+        raise DataFormatError(f"{path}: not valid JSON ({exc})") from None
+    except (ValueError, OSError, MemoryError) as exc:
+        raise DataFormatError(f"{path}: not valid JSON ({type(exc).__name__}: {exc})") from None
+
+
+def _as_int(value: Any, path: Path, key: str, expected: str) -> int:
+    """An integer field: an int, or a float with no fractional part; nothing else."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DataFormatError(
+            f"{path} [{key}]: is {type(value).__name__} {value!r:.40}, expected {expected}"
+        )
+    if isinstance(value, float) and not (np.isfinite(value) and value == int(value)):
+        raise DataFormatError(f"{path} [{key}]: is {value!r}, expected {expected}")
+    v = int(value)
+    if not -(2**31) <= v < 2**31:
+        raise DataFormatError(f"{path} [{key}]: is {v}, expected {expected} (a 32-bit integer)")
+    return v
 
 
 def _get(obj: Any, keys: Sequence[str | int], path: Path, expected: str) -> Any:
@@ -366,6 +408,11 @@ def load_kinect_calibration(
     Mc = _homogeneous(_get(s, ["M_color"], kp, "4x4 M_color"), kp, f"{where}.M_color")
     cal = _load_json(cp)
     cams = _get(cal, ["cameras"], cp, "a list of cameras")
+    if not isinstance(cams, list):
+        raise DataFormatError(
+            f"{cp} ['cameras']: is {type(cams).__name__} {cams!r:.40}, expected a list of "
+            "camera objects"
+        )
     name = f"50_{node:02d}"
     cam = next((c for c in cams if isinstance(c, dict) and c.get("name") == name), None)
     if cam is None:
@@ -377,7 +424,12 @@ def load_kinect_calibration(
     t = _floats(_get(cam, ["t"], cp, "3x1 t"), cp, f"cameras[{name}].t", "3x1 centimetres")
     if t.size != 3 or not np.all(np.isfinite(t)):
         raise DataFormatError(f"{cp} [cameras[{name}].t]: has {describe_array(t)}, expected 3x1")
-    return KinectCalibration(node, K, dist[:5].copy(), Md, Mc, R, t.reshape(3))
+    out = KinectCalibration(node, K, dist[:5].copy(), Md, Mc, R, t.reshape(3))
+    try:
+        out.camera()
+    except ValueRangeError as exc:
+        raise DataFormatError(f"{kp} [{where}.K_depth]: not a usable depth camera: {exc}") from None
+    return out
 
 
 # -- depth ----------------------------------------------------------------------------------
@@ -456,6 +508,11 @@ def _read_bodies(path: Path) -> tuple[np.ndarray, np.ndarray]:
     out = np.zeros((len(bodies), 19, 4))
     ids = np.full(len(bodies), -1, dtype=np.int64)
     for i, b in enumerate(bodies):
+        if not isinstance(b, dict):
+            raise DataFormatError(
+                f"{path} [bodies[{i}]]: is {type(b).__name__}, expected an object with 'id' "
+                "and 'joints19'"
+            )
         key = f"bodies[{i}].joints19"
         raw = _get(b, ["joints19"], path, "joints19: [x, y, z, c] * 19")
         arr = _floats(raw, path, key, "76 numbers") if isinstance(raw, list) else None
@@ -467,7 +524,7 @@ def _read_bodies(path: Path) -> tuple[np.ndarray, np.ndarray]:
         if not np.all(np.isfinite(arr)):
             raise DataFormatError(f"{path} [{key}]: contains NaN or inf; expected finite cm")
         out[i] = arr.reshape(19, 4)
-        ids[i] = int(b.get("id", -1))
+        ids[i] = _as_int(b.get("id", -1), path, f"bodies[{i}].id", "an integer person id")
     return out, ids
 
 
@@ -742,6 +799,9 @@ class PanopticKinectSequence(torch.utils.data.Dataset):
         z = xyz[..., 2]
         front = z > 1e-6
         valid = (conf >= self.conf_threshold) & front
+        check_joints_range(
+            xyz, valid, f"{bpath} [bodies[].joints19]", units="centimetres (Panoptic's unit)"
+        )
         safe = np.where(front[..., None], xyz, np.array([0.0, 0.0, 1.0]))
         uv = cal.project(safe, distort=self.distort_joints2d)
         if self.distort_joints2d and valid.any():
