@@ -47,7 +47,7 @@ from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.people import LiftedPeople, lift_people
 from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
-from rposelib.pose3d.regressor import load_regressor
+from rposelib.pose3d.regressor import fast_regressor, load_regressor
 from rposelib.pose3d.tracking import Tracker, TrackerConfig
 from rposelib.skeleton import NUM_JOINTS
 
@@ -63,6 +63,7 @@ __all__ = [
     "DEFAULT_PERSON_SCORE",
     "default_person_score",
     "file_sha256",
+    "INT8_SHIPPED",
 ]
 
 #: The shipped person score (:mod:`rposelib.pose3d.person_score`), fitted for one detector.
@@ -106,6 +107,14 @@ def _keep_people(lp: LiftedPeople, keep: np.ndarray) -> LiftedPeople:
 #: Everything :class:`Pipeline` can run; ``"lifted"`` skips the regressor.
 PIPELINE_VARIANTS = ("rpose", "rpose_conf", "rpose_noprior", "creg", "lifted")
 STAGES = ("cnn", "grouping", "lifting", "regressor")
+#: Shipped regressors that run int8 by default: (setting, variant) pairs whose
+#: R-Pose mAP@10cm drops by < 0.5 with int8 on the synthetic test streams, on both
+#: 300 and 1000 test frames (``python -m rposelib.benchmarks.regressor
+#: --shipped-accuracy N``). Panoptic C-Reg lost 0.51 on 300 frames: it stays fp32.
+INT8_SHIPPED = frozenset(
+    {("itop", v) for v in ("rpose", "rpose_conf", "rpose_noprior", "creg")}
+    | {("panoptic", v) for v in ("rpose", "rpose_conf", "rpose_noprior")}
+)
 #: Depth at or beyond this (metres) is no depth sensor's reading: millimetres passed as metres.
 MAX_DEPTH_M = 20.0
 #: A frame whose farthest reading is nearer than this (metres) is in the wrong units.
@@ -267,6 +276,7 @@ class Pipeline:
         device: str = "cpu",
         lift_options: LiftOptions | dict | None = None,
         person_score: str | os.PathLike | PersonScore | None = "auto",
+        int8: bool | str = "auto",
     ) -> Pipeline:
         """Build a pipeline from checkpoint files (default: the ones shipped in ``data/``).
 
@@ -284,6 +294,10 @@ class Pipeline:
                 ``provenance["detector_sha256"]``; a score fitted for another detector's
                 scores would reject the wrong people), else none; a path or a
                 :class:`PersonScore` = that score; None = the acceptance rule alone.
+            int8: run the regressor's hidden layers in int8 (3x faster on a CPU);
+                ``"auto"`` = for the shipped regressors in :data:`INT8_SHIPPED` (their
+                measured mAP loss is < 0.5) when this torch has a quantised engine,
+                fp32 for any other regressor file.
         """
         paths = default_paths(setting, variant)
         det_path = Path(detector or paths["detector"])
@@ -302,6 +316,15 @@ class Pipeline:
                 regressor or paths["regressor"], variant=variant, return_checkpoint=True
             )
             opts = LiftOptions.from_record((ck.get("trained_on") or {}).get("lift_options"))
+            if int8 == "auto":
+                shipped = regressor is None and (setting, variant) in INT8_SHIPPED
+                use_int8 = shipped and _has_int8_engine()
+            elif isinstance(int8, bool):
+                use_int8 = int8
+            else:
+                raise ConfigError(f"int8 must be True, False or 'auto', got {int8!r}")
+            if use_int8:
+                reg = fast_regressor(reg, int8=True)
         if lift_options is not None:
             opts = LiftOptions.coerce(lift_options)
         return cls(det, pri, reg, variant, lift_options=opts, person_score=score)
@@ -548,6 +571,11 @@ class Pipeline:
             buf.append((i, depth, cam, ts))
         if buf:
             yield from flush()
+
+
+def _has_int8_engine() -> bool:
+    """Whether this torch build has a quantised CPU engine for int8 linear layers."""
+    return any(e in torch.backends.quantized.supported_engines for e in ("x86", "fbgemm"))
 
 
 def _intrinsics(cam: Camera) -> tuple[float, ...]:

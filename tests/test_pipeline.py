@@ -178,3 +178,24 @@ def test_from_pretrained_lifts_as_the_regressor_was_trained(itop_frames, tmp_pat
     assert Pipeline.from_pretrained("rpose", regressor=old).lift_options == LiftOptions.plain()
     # None means the one default everywhere: here, in the pairs and in rpose train3d
     assert Pipeline.from_pretrained("lifted").lift_options == LiftOptions()
+
+
+def test_shipped_regressors_run_int8_by_default_where_measured():
+    from rposelib.pose3d.regressor import FastRegressor, PoseRegressor  # the two classes
+
+    auto = Pipeline.from_pretrained("rpose", "itop")
+    assert isinstance(auto.regressor, FastRegressor) and auto.regressor.int8
+    paths = default_paths("itop", "rpose")
+    given = Pipeline.from_pretrained("rpose", "itop", regressor=paths["regressor"])
+    assert isinstance(given.regressor, PoseRegressor)  # a file of unknown int8 loss: fp32
+    assert isinstance(Pipeline.from_pretrained("creg", "panoptic").regressor, PoseRegressor)
+    fp32 = Pipeline.from_pretrained("rpose", "itop", int8=False)
+    frames = generate("itop", 2, seed=99)
+    a = auto.run([f.depth for f in frames], frames[0].camera)
+    b = fp32.run([f.depth for f in frames], frames[0].camera)
+    for ra, rb in zip(a, b, strict=True):
+        assert len(ra.people) == len(rb.people)
+        if ra.people:  # int8 moves joints by millimetres, not centimetres
+            assert np.abs(ra.joints3d() - rb.joints3d()).max() < 0.02
+    with pytest.raises(ConfigError, match="int8"):
+        Pipeline.from_pretrained("rpose", "itop", int8="fast")
