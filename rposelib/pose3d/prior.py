@@ -45,11 +45,19 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from rposelib.config import DATA_DIR
-from rposelib.errors import DataFormatError, ShapeError, ValueRangeError, describe_array
+from rposelib.datasets.files import read_npz_arrays
+from rposelib.errors import (
+    DataFormatError,
+    ShapeError,
+    UnitsError,
+    ValueRangeError,
+    describe_array,
+)
 from rposelib.skeleton import (
     FLIP_PERM,
     JOINT_NAMES,
@@ -83,6 +91,8 @@ DEFAULT_PRIOR_PATH = DATA_DIR / "prior" / "itop_synth.npz"
 #: Shortest limb (metres) that defines a direction; shorter limbs are skipped
 #: when fitting and fall back to the marginal mean when conditioning.
 MIN_LIMB_LENGTH = 1e-3
+#: No human limb (nor the neck-pelvis spine) is longer than this, metres.
+MAX_LIMB_M = 1.5
 
 
 def limb_features(joints: np.ndarray, eps: float = MIN_LIMB_LENGTH) -> np.ndarray:
@@ -531,10 +541,9 @@ class LimbPrior:
                 f"limb prior file {path} does not exist; fit one with LimbPrior.fit(...).save()"
             )
         try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except Exception as e:  # noqa: BLE001 - any unreadable file
-            raise DataFormatError(f"cannot read limb prior {path}: {e}") from e
+            data = read_npz_arrays(path, what="limb prior (LimbPrior.save .npz)")
+        except DataFormatError as e:
+            raise DataFormatError(f"cannot read limb prior: {e}") from None
         tag = str(data.get("format", ""))
         if tag != PRIOR_FORMAT:
             raise DataFormatError(
@@ -548,8 +557,37 @@ class LimbPrior:
                 f"{path}: the prior was fitted on limbs {data['limbs'].tolist()}, which differ "
                 f"from rposelib.skeleton.LIMBS {LIMB_ARRAY.tolist()}"
             )
-        prov = json.loads(str(data["provenance"])) if "provenance" in data else {}
+        for key in ("limb_mean", "limb_cov", "pair_mean", "pair_cov", "counts"):
+            if data[key].dtype.kind not in "biuf":
+                raise DataFormatError(
+                    f"{path} [{key}]: has dtype {data[key].dtype}, expected numbers"
+                )
+        prov: Any = {}
+        if "provenance" in data:
+            text = data["provenance"]
+            if text.dtype.kind != "U" or text.shape != ():
+                raise DataFormatError(
+                    f"{path} [provenance]: has {describe_array(text)}, expected a JSON string"
+                )
+            try:
+                prov = json.loads(str(text))
+            except (ValueError, RecursionError) as e:
+                raise DataFormatError(
+                    f"{path} [provenance]: is not valid JSON ({str(text)[:40]!r}: {e}); expected "
+                    "a JSON object"
+                ) from None
+            if not isinstance(prov, dict):
+                raise DataFormatError(
+                    f"{path} [provenance]: is a JSON {type(prov).__name__}, expected an object"
+                )
         prov["path"] = str(path)
+        lengths = np.asarray(data["limb_mean"], dtype=np.float64)[..., 3:4]
+        if lengths.size and np.isfinite(lengths).all() and np.abs(lengths).max() > MAX_LIMB_M:
+            raise UnitsError(
+                f"{path} [limb_mean]: a mean limb length of {np.abs(lengths).max():.4g} m, "
+                f"longer than any human limb ({MAX_LIMB_M:g} m); the prior was fitted on "
+                "millimetres, expected metres"
+            )
         try:
             return cls(
                 data["limb_mean"],
