@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rposelib"
 #: Floors, ground first; a module of floor k may import floors 0..k.
 FLOORS: list[tuple[str, ...]] = [
     ("rposelib.errors", "rposelib.skeleton"),
-    ("rposelib.config", "rposelib.camera", "rposelib.checkpoints"),
+    ("rposelib.config", "rposelib.distributed", "rposelib.camera", "rposelib.checkpoints"),
     ("rposelib.frames",),
     ("rposelib.metrics", "rposelib.synth", "rposelib.datasets"),
     ("rposelib.testing", "rposelib.pose2d"),

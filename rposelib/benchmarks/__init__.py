@@ -24,6 +24,7 @@ from rposelib.benchmarks import (
     real3d,
     realism,
     regressor,
+    scaling,
     synth,
     tracking,
 )
@@ -42,6 +43,7 @@ BENCHMARKS: dict[str, ModuleType] = {
     "real3d": real3d,
     "realism": realism,
     "regressor": regressor,
+    "scaling": scaling,
     "synth": synth,
     "tracking": tracking,
 }

@@ -9,12 +9,22 @@ With ``--sequence`` the frames are one synthetic sequence (the same people
 moving over time, :mod:`rposelib.synth.sequence`): each frame's meta carries
 ``sequence``, ``fps``, ``time_s`` and ``track_ids``, and ``person_id`` is the
 person's track identity.
+
+``--workers N`` renders independent frames in ``N`` processes: frame ``i`` depends
+only on ``(preset, seed, i)`` (:func:`rposelib.synth.generate.make_frame`) and the
+frames reach the shard writer in index order, so the shards hold the same bytes
+as with one worker. A ``--sequence`` is simulated frame after frame and is always
+made by one process (``--workers`` is then ignored, with a note).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +32,12 @@ from tqdm.auto import tqdm
 
 from rposelib.datasets.shards import write_shards
 from rposelib.errors import ValueRangeError
-from rposelib.synth.generate import check_generate_args, iter_frames
+from rposelib.frames import Frame
+from rposelib.synth.generate import check_generate_args, iter_frames, make_frame
 from rposelib.synth.scene import PRESETS
 from rposelib.synth.sequence import SEQUENCE_PRESETS, check_sequence_args, iter_sequence
 
-__all__ = ["register", "run_generate"]
+__all__ = ["register", "run_generate", "parallel_frames"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -61,6 +72,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--shard-size", type=int, default=100, help="frames per shard (default 100)")
     p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes rendering frames (default 1; 0 = one per CPU core); the shards "
+        "are the same whatever the number",
+    )
+    p.add_argument(
         "--compression", type=int, default=1, help="LZMA preset 0-9 of the depth (default 1)"
     )
     p.add_argument("--overwrite", action="store_true", help="replace shards already in --out")
@@ -68,9 +86,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_generate)
 
 
+def _render(job: tuple[str, int, int]) -> Frame:
+    """Frame ``i`` of the stream ``(preset, seed)``: ``job = (preset, seed, i)``."""
+    preset, seed, i = job
+    return make_frame(preset, seed, i)
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    """``fork`` where there is one (workers start at once, nothing to re-import), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def parallel_frames(preset: str, n_frames: int, seed: int, workers: int) -> Iterator[Frame]:
+    """Frames ``0 .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
+
+    The same frames, in the same order, as :func:`rposelib.synth.generate.iter_frames`;
+    at most a few frames per worker are in flight, so memory stays small.
+    """
+    check_generate_args(preset, n_frames, seed)
+    if workers <= 1:
+        yield from iter_frames(preset, n_frames, seed)
+        return
+    jobs = ((preset, int(seed), i) for i in range(int(n_frames)))
+    with _context().Pool(workers) as pool:
+        yield from pool.imap(_render, jobs, chunksize=1)
+
+
 def run_generate(args: argparse.Namespace) -> int:
     """Run ``rpose generate``; returns the exit status."""
 
+    workers = int(getattr(args, "workers", 1) or 0)
+    if workers < 0:
+        raise ValueRangeError(f"--workers must be >= 0 (0 = one per CPU core), got {workers}")
+    if workers == 0:
+        workers = os.cpu_count() or 1
     sequence = bool(getattr(args, "sequence", False))
     fps = getattr(args, "fps", None)
     if sequence:
@@ -91,9 +141,15 @@ def run_generate(args: argparse.Namespace) -> int:
     }
     if sequence:
         meta.update(sequence=True, fps=fps)
+        if workers > 1:
+            print(
+                f"note: a --sequence is simulated frame after frame; made by 1 process, not "
+                f"{workers}",
+                file=sys.stderr,
+            )
         frames = iter_sequence(args.preset, args.frames, args.seed, fps=fps)
     else:
-        frames = iter_frames(args.preset, args.frames, args.seed)
+        frames = parallel_frames(args.preset, args.frames, args.seed, workers)
     bar = tqdm(frames, total=args.frames, desc=f"generate {args.preset}", unit="frame",
                disable=args.quiet)  # fmt: skip
     people = []

@@ -6,6 +6,12 @@ tiny sets, synthetic frames generated on the fly), prepares them and runs
 :func:`rposelib.pose2d.train.train`; :func:`publish_detector` writes the
 model-only copy that ``data/pose2d/`` ships, with grouping thresholds and the
 flip test tuned on fresh synthetic frames.
+
+Under ``torchrun`` (:mod:`rposelib.distributed`) :func:`train_detector` joins the
+process group, each rank generates its share of the ``synth`` frames and the ranks
+exchange them (so every rank holds the whole training set, in the order one
+process would make it), a ``cache`` is written by rank 0 only, and only rank 0
+prints.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.config import torch_device
 from rposelib.datasets.shards import frames_from_spec
@@ -34,6 +41,7 @@ from rposelib.pose2d.train import (
     save_samples,
     train,
 )
+from rposelib.synth import iter_frames
 
 __all__ = ["synth_samples", "train_detector", "publish_detector"]
 
@@ -43,16 +51,30 @@ def synth_samples(
 ) -> list[Sample]:
     """Training samples of the synthetic frames of ``spec`` (e.g. ``"itop:2000,panoptic:1000"``).
 
-    Preset ``k`` of the spec draws its frames with seed ``seed + 7919 k``.
+    Preset ``k`` of the spec draws its frames with seed ``seed + 7919 k``. Under
+    ``torchrun`` every rank renders a contiguous ``1 / W`` of each preset's frames
+    and the ranks exchange them: every rank returns the same list, in this order.
     """
-    out = []
-    for k, (preset, n) in enumerate(parse_synth_spec(spec)):
-        out.extend(
-            prepare_samples(
-                synth_frames(preset, n, seed + 7919 * k, progress=progress), input_scale, label
+    where = distributed.info()
+    if not where.active:
+        out = []
+        for k, (preset, n) in enumerate(parse_synth_spec(spec)):
+            out.extend(
+                prepare_samples(
+                    synth_frames(preset, n, seed + 7919 * k, progress=progress),
+                    input_scale,
+                    label,
+                )
             )
-        )
-    return out
+        return out
+    mine: list[list[Sample]] = []
+    for k, (preset, n) in enumerate(parse_synth_spec(spec)):
+        lo = n * where.rank // where.world_size
+        hi = n * (where.rank + 1) // where.world_size
+        frames = iter_frames(preset, hi - lo, seed + 7919 * k, start=lo) if hi > lo else []
+        mine.append(prepare_samples(frames, input_scale, label))
+    parts = distributed.all_gather_objects(mine)
+    return [s for k in range(len(mine)) for part in parts for s in part[k]]
 
 
 def train_detector(
@@ -93,50 +115,53 @@ def train_detector(
     if not data and not synth:
         raise ConfigError("train2d needs --data and/or --synth")
     dev = torch_device(device)  # fail before any frame is made
-    t0 = time.perf_counter()
-    samples = []
-    for spec in data:
-        samples.extend(prepare_samples(frames_from_spec(spec), cfg.input_scale, cfg.label))
-    if synth:
-        if cache and Path(cache).is_file():
-            samples.extend(load_samples(cache))
-        else:
-            syn = synth_samples(synth, 1000 + cfg.seed, cfg.input_scale, cfg.label, progress)
-            if cache:
-                save_samples(cache, syn)
-            samples.extend(syn)
-    val_frames: dict[str, Iterable[Frame]] = {}
-    for spec in val:
-        val_frames[Path(spec).name or spec] = frames_from_spec(spec)
-    if val_synth:
-        for preset, n in parse_synth_spec(val_synth):
-            val_frames[preset] = list(synth_frames(preset, n, 1 + cfg.seed, progress=progress))
-    val_txt = ", ".join(f"{k}:{len(v)}" for k, v in val_frames.items()) or "none"
-    print(
-        f"train2d: {len(samples)} training frames, validation {val_txt} "
-        f"(prepared in {time.perf_counter() - t0:.0f} s)",
-        file=sys.stderr,
-    )
-    trained_on = {
-        "data": list(data),
-        "synth": synth,
-        "val": list(val),
-        "val_synth": val_synth,
-        "command": command,
-    }
-    result = train(
-        cfg,
-        samples,
-        val_frames,
-        out=out,
-        init=init,
-        resume=resume,
-        trained_on=trained_on,
-        progress=progress,
-        device=dev,
-    )
-    print(f"train2d: wrote {out} after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    return result
+    with distributed.session(dev) as where:
+        t0 = time.perf_counter()
+        samples = []
+        for spec in data:
+            samples.extend(prepare_samples(frames_from_spec(spec), cfg.input_scale, cfg.label))
+        if synth:
+            if cache and Path(cache).is_file():
+                samples.extend(load_samples(cache))
+            else:
+                syn = synth_samples(synth, 1000 + cfg.seed, cfg.input_scale, cfg.label, progress)
+                if cache and distributed.info().is_main:
+                    save_samples(cache, syn)
+                samples.extend(syn)
+        val_frames: dict[str, Iterable[Frame]] = {}
+        for spec in val if where.is_main else ():  # only rank 0 validates
+            val_frames[Path(spec).name or spec] = frames_from_spec(spec)
+        if val_synth and where.is_main:
+            for preset, n in parse_synth_spec(val_synth):
+                val_frames[preset] = list(synth_frames(preset, n, 1 + cfg.seed, progress=progress))
+        val_txt = ", ".join(f"{k}:{len(v)}" for k, v in val_frames.items()) or "none"
+        distributed.main_print(
+            f"train2d: {len(samples)} training frames, validation {val_txt} "
+            f"(prepared in {time.perf_counter() - t0:.0f} s)",
+            file=sys.stderr,
+        )
+        trained_on = {
+            "data": list(data),
+            "synth": synth,
+            "val": list(val),
+            "val_synth": val_synth,
+            "command": command,
+        }
+        result = train(
+            cfg,
+            samples,
+            val_frames,
+            out=out,
+            init=init,
+            resume=resume,
+            trained_on=trained_on,
+            progress=progress,
+            device=dev,
+        )
+        distributed.main_print(
+            f"train2d: wrote {out} after {time.perf_counter() - t0:.0f} s", file=sys.stderr
+        )
+        return result
 
 
 def publish_detector(

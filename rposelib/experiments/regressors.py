@@ -13,6 +13,10 @@ as functions:
   body part, their means) for the lifted-only baseline and every variant found,
   on the synthetic test stream, the embedded tiny test set, or ITOP files.
 * :func:`ship_regressors` writes slim float16 copies to ``data/regressor/``.
+
+Under ``torchrun`` (:mod:`rposelib.distributed`) the training functions join the
+process group; in :func:`train_synthetic_regressors` rank 0 makes (and caches) the
+pairs first and the other ranks read its cache; only rank 0 prints and writes files.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import Any
 
 import torch
 
+from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint
 from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke, torch_device
 from rposelib.datasets.itop import ITOPDataset, itop_paths
@@ -141,59 +146,64 @@ def train_synthetic_regressors(
         threads: torch threads (None or 0 = torch's default).
     """
     dev = torch_device(device)  # fail before any frame is made
-    if threads:
-        torch.set_num_threads(threads)
-    smoke = smoke or is_smoke()
-    base = with_overrides(PAPER if paper else COMPACT, seed=seed, **(overrides or {}))
-    if smoke:
-        base = with_overrides(
+    with distributed.session(dev) as where:
+        if threads:
+            torch.set_num_threads(threads)
+        smoke = smoke or is_smoke()
+        base = with_overrides(PAPER if paper else COMPACT, seed=seed, **(overrides or {}))
+        if smoke:
+            base = with_overrides(
+                base,
+                epochs=min(base.epochs, 2),
+                width=min(base.width, 64),
+                lr_halve_every=1,
+                setting=f"{base.setting}-smoke",
+            )
+        n_train = n_train if n_train else (200 if smoke else 8000)
+        n_val = 50 if smoke else n_val
+        n_test = 50 if smoke else n_test
+        source = make_source(keypoints, detector, seed=seed)
+        distributed.main_print(
+            f"2D keypoints from: {source.name}; setting {base.setting}: width {base.width}, "
+            f"{base.num_blocks} blocks, {base.epochs} epochs, lr halved every "
+            f"{base.lr_halve_every}{', mirror augmentation' if base.mirror else ''}"
+        )
+        with distributed.main_first():  # rank 0 makes and caches the pairs, the others read them
+            exp = prepare_synth_experiment(
+                preset, n_train, n_val, n_test, seed, source, cache, lift_options=lift_options
+            )
+        distributed.main_print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
+        out = Path(out)
+        if where.is_main:
+            out.mkdir(parents=True, exist_ok=True)
+            exp.prior.save(out / "prior.npz")
+        res = train_variants(
+            exp,
+            select_variants(list(variants)),
             base,
-            epochs=min(base.epochs, 2),
-            width=min(base.width, 64),
-            lr_halve_every=1,
-            setting=f"{base.setting}-smoke",
+            out,
+            resume=resume,
+            trained_on={"preset": preset, "seed": seed, "n_train_frames": n_train},
+            device=dev,
         )
-    n_train = n_train if n_train else (200 if smoke else 8000)
-    n_val = 50 if smoke else n_val
-    n_test = 50 if smoke else n_test
-    source = make_source(keypoints, detector, seed=seed)
-    print(
-        f"2D keypoints from: {source.name}; setting {base.setting}: width {base.width}, "
-        f"{base.num_blocks} blocks, {base.epochs} epochs, lr halved every "
-        f"{base.lr_halve_every}{', mirror augmentation' if base.mirror else ''}"
-    )
-    exp = prepare_synth_experiment(
-        preset, n_train, n_val, n_test, seed, source, cache, lift_options=lift_options
-    )
-    print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    exp.prior.save(out / "prior.npz")
-    res = train_variants(
-        exp,
-        select_variants(list(variants)),
-        base,
-        out,
-        resume=resume,
-        trained_on={"preset": preset, "seed": seed, "n_train_frames": n_train},
-        device=dev,
-    )
-    for v, (_, hist) in res.items():
-        h = hist[-1]
-        print(
-            f"{VARIANT_LABELS[v]:8s} epoch {int(h['epoch'])}: train loss {h['train_loss']:.4f}"
-            f", val MPJPE {h.get('val_mpjpe_cm', float('nan')):.2f} cm, val AP@10cm "
-            f"{h.get('val_ap10', float('nan')):.2f}"
+        for v, (_, hist) in res.items():
+            h = hist[-1]
+            distributed.main_print(
+                f"{VARIANT_LABELS[v]:8s} epoch {int(h['epoch'])}: train loss {h['train_loss']:.4f}"
+                f", val MPJPE {h.get('val_mpjpe_cm', float('nan')):.2f} cm, val AP@10cm "
+                f"{h.get('val_ap10', float('nan')):.2f}"
+            )
+        if not where.is_main:
+            return ""
+        tables = variant_tables({v: m for v, (m, _) in res.items()}, exp.test)
+        text = format_tables(
+            tables,
+            f"test: synthetic {preset}, {n_test} frames, seed {seed + SPLIT_SEEDS['test']}"
+            f", 2D source {source.name}",
         )
-    tables = variant_tables({v: m for v, (m, _) in res.items()}, exp.test)
-    text = format_tables(
-        tables,
-        f"test: synthetic {preset}, {n_test} frames, seed {seed + SPLIT_SEEDS['test']}"
-        f", 2D source {source.name}",
-    )
-    print(text)
-    print(f"checkpoints in {out}")
-    return text
+        distributed.main_print(text)
+        distributed.main_print(f"checkpoints in {out}")
+        return text
 
 
 def evaluate_regressors(
@@ -382,91 +392,93 @@ def finetune_regressors(
         variant -> written checkpoint.
     """
     dev = torch_device(device)
-    if threads:
-        torch.set_num_threads(threads)
-    paths, prior_path = regressor_files(init, setting)
-    wanted = select_variants(list(variants))
-    paths = {v: p for v, p in paths.items() if v in wanted}
-    if not paths:
-        raise ConfigError(
-            f"no regressor checkpoints for {list(wanted)} in {init} (compact-<variant>.pt or "
-            f"{setting}_<variant>.pt)"
-        )
-    if not data:
-        raise ConfigError("train3d --init needs --data: the frames to fine-tune on")
-    prior = LimbPrior.load(prior_path)
-    infos = {
-        v: dict(load_checkpoint(p, kind="regressor").get("trained_on") or {})
-        for v, p in paths.items()
-    }
-    opts = lift_options_of(infos)
-    source = make_source("detector", detector, seed=seed)
-    frames = [f for spec in data for f in frames_from_spec(spec)]
-    val_frames = [f for spec in val for f in frames_from_spec(spec)]
-    modes = sorted({VARIANTS[v]["lifting"] for v in paths})
-    kps = source(frames)
-    vkps = source(val_frames) if val_frames else None
-    sets = {
-        m: build_lifted_set(
-            frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
-        )
-        for m in modes
-    }
-    vsets = (
-        {
+    with distributed.session(dev) as where:
+        if threads:
+            torch.set_num_threads(threads)
+        paths, prior_path = regressor_files(init, setting)
+        wanted = select_variants(list(variants))
+        paths = {v: p for v, p in paths.items() if v in wanted}
+        if not paths:
+            raise ConfigError(
+                f"no regressor checkpoints for {list(wanted)} in {init} (compact-<variant>.pt or "
+                f"{setting}_<variant>.pt)"
+            )
+        if not data:
+            raise ConfigError("train3d --init needs --data: the frames to fine-tune on")
+        prior = LimbPrior.load(prior_path)
+        infos = {
+            v: dict(load_checkpoint(p, kind="regressor").get("trained_on") or {})
+            for v, p in paths.items()
+        }
+        opts = lift_options_of(infos)
+        source = make_source("detector", detector, seed=seed)
+        frames = [f for spec in data for f in frames_from_spec(spec)]
+        val_frames = [f for spec in val for f in frames_from_spec(spec)]
+        modes = sorted({VARIANTS[v]["lifting"] for v in paths})
+        kps = source(frames)
+        vkps = source(val_frames) if val_frames else None
+        sets = {
             m: build_lifted_set(
-                val_frames, source, prior, m, progress=False, keypoints=vkps, lift_options=opts
+                frames, source, prior, m, progress=False, keypoints=kps, lift_options=opts
             )
             for m in modes
         }
-        if val_frames
-        else {}
-    )
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    prior.save(out / "prior.npz")
-    written = {}
-    for v, p in paths.items():
-        mode = VARIANTS[v]["lifting"]
-        train = PairData.from_lifted_set(sets[mode])
-        vpairs = PairData.from_lifted_set(vsets[mode]) if vsets else None
-        cfg = with_overrides(
-            COMPACT,
-            variant=v,
-            epochs=epochs,
-            lr=lr,
-            lr_halve_every=lr_halve_every,
-            batch_size=min(batch_size, max(len(train) // 2, 2)),
-            mirror=mirror,
-            seed=seed,
-        )
-        prov = dict(infos[v])
-        prov.update(
+        vsets = (
             {
-                "finetuned_from": str(p),
-                "finetune_data": list(data),
-                "finetune_frames": len(frames),
-                "n_train_pairs": len(train),
-                "source": source.name,
-                "lift_options": opts.as_kwargs(),
+                m: build_lifted_set(
+                    val_frames, source, prior, m, progress=False, keypoints=vkps, lift_options=opts
+                )
+                for m in modes
             }
+            if val_frames
+            else {}
         )
-        ck = out / f"compact-{v}.pt"
-        _, hist = train_regressor(
-            cfg,
-            train,
-            vpairs,
-            checkpoint=ck,
-            trained_on=prov,
-            progress=False,
-            device=dev,
-            init=p,
-        )
-        h = hist[-1]
-        print(
-            f"{VARIANT_LABELS[v]:8s} fine-tuned {epochs} epochs on {len(train)} pairs of "
-            f"{len(frames)} frames: train loss {h['train_loss']:.4f}"
-            + (f", val AP@10cm {h['val_ap10']:.2f}" if "val_ap10" in h else "")
-        )
-        written[v] = ck
-    return written
+        out = Path(out)
+        if where.is_main:
+            out.mkdir(parents=True, exist_ok=True)
+            prior.save(out / "prior.npz")
+        written = {}
+        for v, p in paths.items():
+            mode = VARIANTS[v]["lifting"]
+            train = PairData.from_lifted_set(sets[mode])
+            vpairs = PairData.from_lifted_set(vsets[mode]) if vsets else None
+            cfg = with_overrides(
+                COMPACT,
+                variant=v,
+                epochs=epochs,
+                lr=lr,
+                lr_halve_every=lr_halve_every,
+                batch_size=min(batch_size, max(len(train) // 2, 2)),
+                mirror=mirror,
+                seed=seed,
+            )
+            prov = dict(infos[v])
+            prov.update(
+                {
+                    "finetuned_from": str(p),
+                    "finetune_data": list(data),
+                    "finetune_frames": len(frames),
+                    "n_train_pairs": len(train),
+                    "source": source.name,
+                    "lift_options": opts.as_kwargs(),
+                }
+            )
+            ck = out / f"compact-{v}.pt"
+            _, hist = train_regressor(
+                cfg,
+                train,
+                vpairs,
+                checkpoint=ck,
+                trained_on=prov,
+                progress=False,
+                device=dev,
+                init=p,
+            )
+            h = hist[-1]
+            distributed.main_print(
+                f"{VARIANT_LABELS[v]:8s} fine-tuned {epochs} epochs on {len(train)} pairs of "
+                f"{len(frames)} frames: train loss {h['train_loss']:.4f}"
+                + (f", val AP@10cm {h['val_ap10']:.2f}" if "val_ap10" in h else "")
+            )
+            written[v] = ck
+        return written

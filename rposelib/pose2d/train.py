@@ -26,6 +26,19 @@ Files: ``out`` holds the model (kind ``"pose2d"``, what
 :meth:`rposelib.pose2d.detector.Detector.from_checkpoint` reads, with the
 training history and validation F-scores in ``extra``); ``<out stem>.state.pt``
 beside it adds the optimiser state for ``resume``.
+
+Distributed training (``torchrun``, :mod:`rposelib.distributed`): with ``W > 1``
+processes the network is wrapped in DistributedDataParallel with synchronised
+batch norm, each rank takes ``batch_size`` canvases per step (a global batch of
+``W · batch_size``: rank ``r`` takes the ``r``-th block of the global batch in the
+epoch's order, wrapping round at the end), an epoch has ``ceil(n / (W ·
+batch_size))`` steps, and each canvas is augmented by its own generator
+``numpy.random.default_rng([seed, epoch, 1 + p])`` (``p`` its position in the
+epoch), so the result depends on the seed and the global batch, not on which rank
+drew which canvas: one step of 2 ranks × ``b`` equals one step of one process with
+``augment_streams=True`` × ``2b``. Only rank 0 validates, shows progress, logs and
+writes files; the step losses in the history are averaged over the ranks. One
+process (no ``torchrun``, or ``WORLD_SIZE=1``) trains exactly as before.
 """
 
 from __future__ import annotations
@@ -42,6 +55,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ValueRangeError
 from rposelib.frames import Frame, label_mask
@@ -217,12 +231,19 @@ def load_samples(path: str | Path) -> list[Sample]:
 
 def make_batch(
     samples: Sequence[Sample],
-    rng: np.random.Generator,
+    rng: np.random.Generator | Sequence[np.random.Generator],
     cfg: TrainConfig,
     stride: int,
     augment: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Augmented canvases and their targets.
+
+    Args:
+        samples: the frames of the batch.
+        rng: one generator drawn in turn for every sample, or one generator per sample.
+        cfg: canvas, augmentation and target settings.
+        stride: the network's output stride.
+        augment: False = no augmentation (a canvas cut around a person all the same).
 
     Returns:
         ``x (B, 1, H, W)`` normalised depth, ``heatmaps (B, J+1, h, w)``,
@@ -232,9 +253,12 @@ def make_batch(
     ch, cw = cfg.canvas
     depth = np.zeros((len(samples), ch, cw), dtype=np.float32)
     joints, labels = [], []
+    rngs = [rng] * len(samples) if isinstance(rng, np.random.Generator) else list(rng)
+    if len(rngs) != len(samples):
+        raise ValueRangeError(f"make_batch: {len(rngs)} generators for {len(samples)} samples")
     for i, s in enumerate(samples):
         d, j, lab = augment_sample(
-            s.depth.astype(np.float32), s.joints, s.labelled, rng, cfg.canvas, 1.0, params
+            s.depth.astype(np.float32), s.joints, s.labelled, rngs[i], cfg.canvas, 1.0, params
         )
         depth[i] = d
         joints.append(j)
@@ -317,8 +341,9 @@ def train(
     progress: bool = True,
     log: Callable[[str], None] | None = print,
     device: str | torch.device = "cpu",
+    augment_streams: bool | None = None,
 ) -> tuple[PoseCNN, dict[str, Any]]:
-    """Train a pose CNN.
+    """Train a pose CNN (in one process, or on every rank of a ``torchrun`` world).
 
     Args:
         cfg: the run's settings.
@@ -333,7 +358,12 @@ def train(
         log: where per-epoch lines go (None = silent).
         device: where the network trains (``"cpu"``, ``"cuda"``, ...); batches are
             made on the CPU, checkpoints are written from CPU copies and the returned
-            model is on the CPU.
+            model is on the CPU. Under ``torchrun`` a ``cuda`` device without
+            an index means this rank's GPU (``cuda:LOCAL_RANK``).
+        augment_streams: draw each canvas's augmentation from its own generator
+            (see the module docstring); None = only when several processes train.
+            One process with ``augment_streams=True`` and batch ``W · b`` takes the
+            same steps as ``W`` ranks with batch ``b``.
 
     Returns:
         ``(model, history)`` (the averaged weights when ``cfg.ema`` is on);
@@ -349,9 +379,19 @@ def train(
         raise ConfigError(f"epochs and batch_size must be >= 1, got {cfg.epochs}, {cfg.batch_size}")
     if not 0.0 <= cfg.ema < 1.0:
         raise ConfigError(f"ema (weight-average decay) must be in [0, 1), got {cfg.ema}")
+    where = distributed.info()
+    world, rank = where.world_size, where.rank
+    streams = where.active if augment_streams is None else bool(augment_streams)
+    progress = progress and where.is_main
     torch.set_num_threads(max(1, int(cfg.threads)))
     torch.manual_seed(cfg.seed)
-    say = log or (lambda _m: None)
+    say = log if log is not None and where.is_main else (lambda _m: None)
+    if where.active:
+        trained_on = {
+            **(trained_on or {}),
+            "world_size": world,
+            "global_batch": world * cfg.batch_size,
+        }
     model_cfg = dict(cfg.model)
     init_info = None
     if init is not None:
@@ -363,7 +403,7 @@ def train(
         init_info = str(init)
     else:
         model = build_model(cfg.arch, seed=cfg.seed, **model_cfg)
-    device = torch.device(device)
+    device = distributed.rank_device(device, where)
     model = model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: dict[str, list[Any]] = {
@@ -386,6 +426,12 @@ def train(
         start_epoch = int(st["extra"]["epoch"])
         ema_state = st["extra"].get("ema")
         say(f"resumed from {state_path(out)} after epoch {start_epoch}")
+        saved_world = int((st.get("trained_on") or {}).get("world_size", 1))
+        if saved_world != world:
+            say(
+                f"warning: {state_path(out)} was written by {saved_world} process(es), this run "
+                f"has {world}: the remaining epochs group their frames differently"
+            )
     else:
         ema_state = None
     avg: PoseCNN | None = None
@@ -395,16 +441,22 @@ def train(
             avg.load_state_dict(ema_state)
         for p in avg.parameters():
             p.requires_grad_(False)
+    net = distributed.wrap_model(model, device)
     stride = int(model.stride)
     n = len(train_samples)
-    steps = math.ceil(n / cfg.batch_size)
+    steps = math.ceil(n / (cfg.batch_size * world))
     if cfg.steps_per_epoch:
         steps = min(steps, int(cfg.steps_per_epoch))
     total_steps = steps * cfg.epochs
     t_start = time.perf_counter()
     stop = False
     val_frames = val_frames or {}
-    val_canvases = [tuple(t.to(device) for t in b) for b in _val_batches(val_frames, cfg, stride)]
+    val_canvases = (
+        [tuple(t.to(device) for t in b) for b in _val_batches(val_frames, cfg, stride)]
+        if where.is_main
+        else []
+    )
+    elapsed = 0.0
     for epoch in range(start_epoch, cfg.epochs):
         rng = np.random.default_rng([cfg.seed, epoch])
         torch.manual_seed(cfg.seed * 1009 + epoch)
@@ -418,25 +470,48 @@ def train(
         for k in bar:
             prog = (epoch * steps + k) / max(1, total_steps)
             if cfg.max_minutes:
-                prog = max(prog, (time.perf_counter() - t_start) / (60 * cfg.max_minutes))
+                if not where.active:
+                    elapsed = time.perf_counter() - t_start
+                prog = max(prog, elapsed / (60 * cfg.max_minutes))
             lr = cfg.lr_at(min(prog, 1.0))
             for g in opt.param_groups:
                 g["lr"] = lr
-            idx = order[k * cfg.batch_size : (k + 1) * cfg.batch_size]
-            if len(idx) == 0:
-                idx = order[: cfg.batch_size]
-            x, heat, pafs = make_batch([train_samples[i] for i in idx], rng, cfg, stride)
+            if streams:
+                pos = distributed.global_positions(k, cfg.batch_size, rank, world, n)
+                idx = order[pos]
+                first = (k * world + rank) * cfg.batch_size
+                gens: np.random.Generator | list[np.random.Generator] = [
+                    np.random.default_rng([cfg.seed, epoch, 1 + first + j])
+                    for j in range(cfg.batch_size)
+                ]
+            else:
+                idx = order[k * cfg.batch_size : (k + 1) * cfg.batch_size]
+                if len(idx) == 0:
+                    idx = order[: cfg.batch_size]
+                gens = rng
+            x, heat, pafs = make_batch([train_samples[i] for i in idx], gens, cfg, stride)
             x, heat, pafs = x.to(device), heat.to(device), pafs.to(device)
-            loss = stage_loss(model(x), heat, pafs, cfg.pos_weight)
+            loss = stage_loss(net(x), heat, pafs, cfg.pos_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             if avg is not None:
                 t = epoch * steps + k
                 _ema_update(avg, model, min(cfg.ema, (1.0 + t) / (10.0 + t)))
-            losses.append(float(loss.detach()))
+            if where.active:
+                # one all-reduce for the ranks' losses and clocks: every rank sees the mean
+                # loss and the slowest clock, so all agree on the schedule and on stopping
+                slots = torch.zeros(1 + world, dtype=torch.float64)
+                slots[0] = float(loss.detach())
+                slots[1 + rank] = time.perf_counter() - t_start
+                slots = distributed.all_reduce_sum(slots)
+                losses.append(float(slots[0]) / world)
+                elapsed = float(slots[1:].max())
+            else:
+                losses.append(float(loss.detach()))
+                elapsed = time.perf_counter() - t_start
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
-            if cfg.max_minutes is not None and time.perf_counter() - t_start > 60 * cfg.max_minutes:
+            if cfg.max_minutes is not None and elapsed > 60 * cfg.max_minutes:
                 stop = True
                 break
         bar.close()
@@ -450,10 +525,11 @@ def train(
             or epoch == cfg.epochs - 1
             or (cfg.stop_after is not None and epoch + 1 >= cfg.stop_after)
         )
+        vl, fs = float("nan"), {}
         if (epoch + 1) % max(1, cfg.val_every) == 0 or last:
-            vl, fs = _validate(avg or model, cfg, val_canvases, val_frames, device)
-        else:
-            vl, fs = float("nan"), {}
+            if where.is_main:
+                vl, fs = _validate(avg or model, cfg, val_canvases, val_frames, device)
+            vl, fs = distributed.broadcast_object((vl, fs))
         history["val_loss"].append(vl)
         history["fscore"].append(fs)
         fs_txt = ", ".join(f"F[{k}] {v:.3f}" for k, v in fs.items())
@@ -461,7 +537,7 @@ def train(
             f"epoch {epoch + 1}/{cfg.epochs}: loss {history['loss'][-1]:.4f}, val loss {vl:.4f}"
             f"{', ' + fs_txt if fs_txt else ''} ({history['seconds'][-1]:.0f} s)"
         )
-        if out is not None:
+        if out is not None and where.is_main:
             _save(out, model, opt, cfg, history, epoch + 1, trained_on, init_info, avg)
         if stop:
             say(f"stopped after {cfg.max_minutes} min budget")
@@ -469,6 +545,9 @@ def train(
         if cfg.stop_after is not None and epoch + 1 >= cfg.stop_after:
             say(f"stopped after epoch {epoch + 1} (--stop-after); continue with resume")
             break
+    if where.active:
+        distributed.revert_sync_batchnorm(model)
+        distributed.barrier()  # rank 0's last checkpoint is on disk before anyone returns
     if avg is not None:
         return avg.cpu(), history
     model.eval()

@@ -28,6 +28,16 @@ Validation after each epoch (loss, MPJPE and AP@10cm of the matched pairs),
 tqdm bars, checkpoint after each epoch (with optimiser, scheduler and RNG
 states, so ``resume=True`` continues exactly), a seed, deterministic on CPU
 for a fixed thread count.
+
+Distributed training (``torchrun``, :mod:`rposelib.distributed`): with ``W > 1``
+processes every rank holds all the pairs and the same shuffled order; a step takes
+a global batch of ``W · batch_size`` consecutive pairs of it (rank ``r`` the
+``r``-th block, wrapping round at the end of the epoch), the mirror coin flips are
+drawn for the global batch, the network is wrapped in DistributedDataParallel with
+synchronised batch norm, and the loss is normalised by the global batch's count of
+valid joints; so a step of ``W`` ranks × ``b`` pairs equals a step of one process
+with ``W · b`` pairs (with ``dropout = 0``: dropout masks are drawn per rank, from
+``(seed, epoch, rank)``). Only rank 0 shows progress and writes checkpoints.
 """
 
 from __future__ import annotations
@@ -47,6 +57,7 @@ import torch
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
+from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
 from rposelib.metrics import evaluate_frames
@@ -239,14 +250,22 @@ class PairData:
 
 
 def regression_loss(
-    pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, beta: float = 1.0
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    valid: torch.Tensor,
+    beta: float = 1.0,
+    num_valid: float | None = None,
 ) -> torch.Tensor:
     """Smooth-L1 over xyz, averaged over valid joints: (B, J, 3), (B, J, 3), (B, J) -> ().
 
     ``beta`` (standardised units) is where the loss turns from quadratic to linear.
+    ``num_valid`` replaces the batch's count of valid joints as the divisor (a
+    distributed step divides every rank's sum by the global count over ``W``).
     """
     per_joint = F.smooth_l1_loss(pred, target, reduction="none", beta=beta).sum(-1)
     w = valid.to(per_joint.dtype)
+    if num_valid is not None:
+        return (per_joint * w).sum() / max(float(num_valid), 1e-12)
     return (per_joint * w).sum() / w.sum().clamp_min(1.0)
 
 
@@ -297,7 +316,11 @@ def train_regressor(
     Returns:
         The trained model (eval mode) and the per-epoch history
         (``epoch, lr, train_loss, val_loss, val_mpjpe_cm, val_ap10, seconds``).
+        Under ``torchrun`` every rank returns the same model and history.
     """
+    where = distributed.info()
+    world, rank = where.world_size, where.rank
+    progress = progress and where.is_main
     if len(train) < 2:
         raise ShapeError(f"need at least 2 training pairs, got {len(train)}")
     mcfg = config.model_config()
@@ -305,7 +328,7 @@ def train_regressor(
     mirror = train.mirrored() if config.mirror else None
     fit_on = PairData.concatenate([train, mirror]) if mirror is not None else train
     stats = fit_standardizer(fit_on.lifted, fit_on.target, fit_on.valid, shared=shared)
-    device = torch.device(device)
+    device = distributed.rank_device(device, where)
     torch.manual_seed(config.seed)
     model = PoseRegressor(mcfg, stats).to(device)
     ckpt_path = Path(checkpoint) if checkpoint is not None else None
@@ -343,6 +366,7 @@ def train_regressor(
         history = [dict(h) for h in extra.get("history", [])]
         start_epoch = int(extra["epoch"])
 
+    net = distributed.wrap_model(model, device)
     z, y, v = (t.to(device) for t in train.tensors(stats, mcfg.channels))
     if mirror is not None:
         zm, ym, vm = (t.to(device) for t in mirror.tensors(stats, mcfg.channels))
@@ -362,25 +386,44 @@ def train_regressor(
     for epoch in epochs:
         t0 = time.perf_counter()
         model.train()
+        if where.active:  # dropout masks: one stream per rank and epoch, resumable
+            torch.manual_seed(
+                int(np.random.SeedSequence([config.seed, epoch, rank]).generate_state(1)[0])
+            )
         perm = torch.randperm(n, generator=gen)
         tot, cnt = 0.0, 0
-        n_batches = n // bs if drop_last else math.ceil(n / bs)
+        if where.active:
+            n_batches = math.ceil(n / (bs * world))
+        else:
+            n_batches = n // bs if drop_last else math.ceil(n / bs)
         for b in range(n_batches):
-            idx = perm[b * bs : (b + 1) * bs]
+            num_valid = None
+            if where.active:
+                glob = perm[torch.from_numpy(distributed.global_positions(b, bs * world, 0, 1, n))]
+                idx = glob[rank * bs : (rank + 1) * bs]
+                # mirroring permutes joints, so the global count needs no flips
+                num_valid = float(v[glob.to(v.device)].sum()) / world
+            else:
+                idx = perm[b * bs : (b + 1) * bs]
             if len(idx) < 2:
                 continue
+            idx = idx.to(z.device)
             zb, yb, vb = z[idx], y[idx], v[idx]
             if mirror is not None:
-                flip = (torch.rand(len(idx), generator=gen) < 0.5).to(device)
+                coins = torch.rand(len(idx) * world, generator=gen) < 0.5
+                flip = coins[rank * len(idx) : (rank + 1) * len(idx)].to(device)
                 zb = torch.where(flip[:, None, None], zm[idx], zb)
                 yb = torch.where(flip[:, None, None], ym[idx], yb)
                 vb = torch.where(flip[:, None], vm[idx], vb)
-            loss = regression_loss(model(zb), yb, vb, config.loss_beta)
+            loss = regression_loss(net(zb), yb, vb, config.loss_beta, num_valid)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             tot += loss.item() * len(idx)
             cnt += len(idx)
+        if where.active:  # the global batches' losses: the mean over ranks of theirs
+            summed = distributed.all_reduce_sum(torch.tensor([tot], dtype=torch.float64))
+            tot = float(summed[0]) / world
         lr = opt.param_groups[0]["lr"]
         sched.step()
         rec: dict[str, float] = {"epoch": epoch + 1, "lr": lr, "train_loss": tot / max(cnt, 1)}
@@ -395,7 +438,7 @@ def train_regressor(
                 if k in ("train_loss", "val_mpjpe_cm", "val_ap10")
             }
         )
-        if ckpt_path is not None:
+        if ckpt_path is not None and where.is_main:
             extra = {
                 "history": history,
                 "train_config": config.to_dict(),
@@ -406,6 +449,9 @@ def train_regressor(
                 "shuffle_rng": gen.get_state(),
             }
             save_regressor(ckpt_path, model, trained_on=trained_on, extra=extra)
+    if where.active:
+        distributed.revert_sync_batchnorm(model)
+        distributed.barrier()  # rank 0's last checkpoint is on disk before anyone returns
     model.to("cpu").eval()
     return model, history
 
@@ -545,10 +591,10 @@ def train_variants(
             saved = (old_ck.get("extra") or {}).get("train_config", {})
             changed = _config_changes(saved, cfg)
             if old.get("data_key") != prov["data_key"]:
-                print(f"{ck}: trained on other pairs; training {v} from scratch")
+                distributed.main_print(f"{ck}: trained on other pairs; training {v} from scratch")
                 res = False
             elif changed:
-                print(
+                distributed.main_print(
                     f"{ck}: trained with other settings ({', '.join(changed)}); "
                     f"training {v} from scratch"
                 )

@@ -1,0 +1,384 @@
+"""Process-group helpers for training with ``torchrun`` (PyTorch's DistributedDataParallel).
+
+The same command line trains in one process or in many::
+
+    rpose train2d --synth itop:4000 --out build/mpm.pt
+    torchrun --nproc_per_node 2 -m rposelib.cli train2d --synth itop:4000 --out build/mpm.pt
+
+``torchrun`` announces the run through the environment variables ``RANK``,
+``WORLD_SIZE`` and ``LOCAL_RANK`` (plus ``MASTER_ADDR`` / ``MASTER_PORT``);
+:func:`env_info` reads them, and :func:`session` joins the process group
+(NCCL when the training device is a CUDA GPU, gloo otherwise) when the world
+has more than one process. Without them, or with ``WORLD_SIZE=1``, nothing is
+initialised and the trainers behave exactly as before.
+
+The trainers use PyTorch's engine throughout: :class:`torch.nn.parallel.
+DistributedDataParallel` averages the gradients, and the batch-norm layers are
+synchronised over the ranks (:func:`convert_sync_batchnorm`) so that one step of
+``W`` ranks with ``b`` canvases each equals one step of one process with ``W·b``
+canvases. On CUDA that is :class:`torch.nn.SyncBatchNorm`; PyTorch's layer refuses
+CPU tensors, so on CPU (gloo) :class:`SyncBatchNorm` computes the same batch
+statistics with PyTorch's differentiable all-reduce
+(:func:`torch.distributed.nn.functional.all_reduce`).
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import datetime
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+try:  # PyTorch's differentiable collectives (torch >= 2.x: the functional collectives)
+    from torch.distributed import _functional_collectives as _funcol
+except ImportError:  # pragma: no cover - older torch: the autograd-aware legacy module
+    _funcol = None
+    import torch.distributed.nn.functional as _dist_fn
+from torch import nn
+
+from rposelib.errors import ConfigError
+
+__all__ = [
+    "ENV_VARS",
+    "DistInfo",
+    "env_info",
+    "info",
+    "backend_for",
+    "rank_device",
+    "session",
+    "barrier",
+    "broadcast_object",
+    "all_gather_objects",
+    "all_reduce_sum",
+    "main_first",
+    "main_print",
+    "global_positions",
+    "SyncBatchNorm",
+    "convert_sync_batchnorm",
+    "revert_sync_batchnorm",
+    "wrap_model",
+]
+
+#: What ``torchrun`` sets in every process it starts.
+ENV_VARS = ("RANK", "WORLD_SIZE", "LOCAL_RANK")
+
+#: Minutes a collective waits for the other ranks (``RPOSE_DIST_TIMEOUT_MIN`` overrides):
+#: rank 0 may prepare (and cache) the training data while the others wait.
+DEFAULT_TIMEOUT_MIN = 120.0
+
+
+@dataclass(frozen=True)
+class DistInfo:
+    """Where this process stands in a distributed run.
+
+    Attributes:
+        rank: global rank, 0 .. world_size - 1.
+        world_size: number of processes (1 = not distributed).
+        local_rank: rank on this machine (picks the GPU).
+    """
+
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    @property
+    def active(self) -> bool:
+        """More than one process takes part."""
+        return self.world_size > 1
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0: the one that logs, shows progress and writes files."""
+        return self.rank == 0
+
+
+def _env_int(name: str, default: int) -> int:
+    text = os.environ.get(name)
+    if text is None or text == "":
+        return default
+    try:
+        return int(text)
+    except ValueError:
+        raise ConfigError(
+            f"environment variable {name}={text!r} is not an integer (torchrun sets {ENV_VARS})"
+        ) from None
+
+
+def env_info() -> DistInfo:
+    """The run as ``torchrun`` announced it in the environment (one process when absent).
+
+    Raises:
+        ConfigError: the variables are not integers or are inconsistent.
+    """
+    world = _env_int("WORLD_SIZE", 1)
+    rank = _env_int("RANK", 0)
+    local = _env_int("LOCAL_RANK", rank)
+    if world < 1 or not 0 <= rank < world or local < 0:
+        raise ConfigError(
+            f"inconsistent torchrun environment: RANK={rank}, WORLD_SIZE={world}, "
+            f"LOCAL_RANK={local} (expected 0 <= RANK < WORLD_SIZE and LOCAL_RANK >= 0)"
+        )
+    return DistInfo(rank, world, local)
+
+
+def info() -> DistInfo:
+    """This process's place: from the initialised process group, else from the environment."""
+    if dist.is_available() and dist.is_initialized():
+        return DistInfo(dist.get_rank(), dist.get_world_size(), env_info().local_rank)
+    return env_info()
+
+
+def backend_for(device: torch.device | str) -> str:
+    """``"nccl"`` for CUDA devices, ``"gloo"`` for everything else."""
+    return "nccl" if torch.device(device).type == "cuda" else "gloo"
+
+
+def rank_device(device: torch.device | str, where: DistInfo | None = None) -> torch.device:
+    """The device of this rank: ``cuda`` without an index becomes ``cuda:LOCAL_RANK``."""
+    dev = torch.device(device)
+    where = where or info()
+    if dev.type == "cuda" and dev.index is None and where.active:
+        return torch.device("cuda", where.local_rank)
+    return dev
+
+
+def _timeout() -> datetime.timedelta:
+    text = os.environ.get("RPOSE_DIST_TIMEOUT_MIN")
+    try:
+        minutes = float(text) if text else DEFAULT_TIMEOUT_MIN
+    except ValueError:
+        raise ConfigError(f"RPOSE_DIST_TIMEOUT_MIN={text!r} is not a number of minutes") from None
+    return datetime.timedelta(minutes=minutes)
+
+
+@contextlib.contextmanager
+def session(device: torch.device | str = "cpu") -> Iterator[DistInfo]:
+    """Join the process group for the body when ``torchrun`` started several processes.
+
+    Does nothing in a single process or when the group is already initialised;
+    otherwise initialises the default group (NCCL for a CUDA ``device``, gloo
+    otherwise) and selects this rank's GPU. The group then lives until the process
+    exits (it is destroyed at exit), so later sessions of the same process, e.g.
+    one per regressor variant, reuse it: torchrun's rendezvous serves one group per
+    process.
+
+    Yields:
+        This process's :class:`DistInfo`.
+    """
+    where = env_info()
+    if not where.active or (dist.is_available() and dist.is_initialized()):
+        yield info()
+        return
+    if not dist.is_available():
+        raise ConfigError("WORLD_SIZE > 1 but this torch build has no torch.distributed")
+    dev = rank_device(device, where)
+    if dev.type == "cuda":
+        torch.cuda.set_device(dev)
+    dist.init_process_group(backend_for(dev), timeout=_timeout())
+    atexit.register(_destroy)
+    yield info()
+
+
+def _destroy() -> None:
+    if dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
+
+
+def barrier() -> None:
+    """Wait for every rank (no-op in one process)."""
+    if info().active:
+        dist.barrier()
+
+
+def broadcast_object(obj: Any, src: int = 0) -> Any:
+    """Rank ``src``'s (picklable) ``obj`` on every rank (``obj`` itself in one process)."""
+    if not info().active:
+        return obj
+    box = [obj]
+    dist.broadcast_object_list(box, src=src)
+    return box[0]
+
+
+def all_gather_objects(obj: Any) -> list[Any]:
+    """Every rank's (picklable) ``obj``, in rank order (``[obj]`` in one process)."""
+    where = info()
+    if not where.active:
+        return [obj]
+    out: list[Any] = [None] * where.world_size
+    dist.all_gather_object(out, obj)
+    return out
+
+
+def all_reduce_sum(values: torch.Tensor) -> torch.Tensor:
+    """The element-wise sum of ``values`` over the ranks (a new tensor; a copy in one process)."""
+    out = values.detach().clone()
+    if info().active:
+        dist.all_reduce(out)
+    return out
+
+
+@contextlib.contextmanager
+def main_first() -> Iterator[None]:
+    """Rank 0 runs the body first, the others after it (e.g. rank 0 writes a cache they read)."""
+    where = info()
+    if where.active and not where.is_main:
+        dist.barrier()
+    yield
+    if where.active and where.is_main:
+        dist.barrier()
+
+
+def main_print(*args: Any, **kwargs: Any) -> None:
+    """``print`` on rank 0 only."""
+    if info().is_main:
+        print(*args, **kwargs)
+
+
+def global_positions(step: int, batch: int, rank: int, world: int, n: int) -> np.ndarray:
+    """Positions in an epoch's order of the samples rank ``rank`` takes at ``step``.
+
+    The ``W`` ranks together take a global batch of ``W · batch`` consecutive
+    positions, rank ``r`` the ``r``-th block of ``batch``; positions past the end
+    wrap round to the start (as :class:`torch.utils.data.DistributedSampler` pads),
+    so every rank's batch has exactly ``batch`` samples.
+
+    Returns:
+        ``(batch,)`` int64 positions in ``[0, n)``.
+    """
+    start = (step * world + rank) * batch
+    return (start + np.arange(batch, dtype=np.int64)) % max(1, n)
+
+
+class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
+    """Batch norm synchronised over the ranks for CPU tensors (gloo).
+
+    What :class:`torch.nn.SyncBatchNorm` does on GPUs (which refuses CPU tensors):
+    in training mode with an initialised process group the batch statistics are
+    those of the union of every rank's batch, a two-pass mean and (biased) variance
+    from PyTorch's differentiable all-reduce, so the backward pass carries every
+    rank's gradient through the shared statistics; running statistics are updated
+    with the unbiased variance, as :class:`torch.nn.BatchNorm2d` does. In eval mode
+    and without a process group it is plain batch norm. Any input ``(B, C, ...)``.
+    """
+
+    def _check_input_dim(self, input: torch.Tensor) -> None:  # noqa: A002 (torch's name)
+        if input.dim() < 2:
+            raise ValueError(f"expected at least 2D input (got {input.dim()}D input)")
+
+    def forward(self, input: torch.Tensor) -> torch.Tensor:  # noqa: A002 (torch's name)
+        """Normalise ``input`` ``(B, C, ...)`` over the batch of every rank."""
+        sync = self.training and dist.is_available() and dist.is_initialized()
+        if not sync:
+            return super().forward(input)
+        self._check_input_dim(input)
+        c = input.shape[1]
+        dims = [0, *range(2, input.dim())]
+        # statistics accumulated in float64: the sums of W ranks round like one batch's
+        count = torch.full((1,), float(input.numel() // max(1, c)), dtype=torch.float64)
+        local = torch.cat([input.sum(dims, dtype=torch.float64), count.to(input.device)])
+        sums = _all_reduce_autograd(local)
+        n = sums[c]
+        shape = [1, c] + [1] * (input.dim() - 2)
+        mean = sums[:c] / n
+        centred = input - mean.to(input.dtype).view(shape)
+        var = _all_reduce_autograd((centred * centred).sum(dims, dtype=torch.float64)) / n
+        if self.track_running_stats and self.running_mean is not None:
+            with torch.no_grad():
+                self.num_batches_tracked.add_(1)
+                m = (
+                    self.momentum
+                    if self.momentum is not None
+                    else 1.0 / float(self.num_batches_tracked)
+                )
+                unbiased = var * (n / (n - 1).clamp_min(1.0))
+                self.running_mean.mul_(1.0 - m).add_(mean.detach().to(input.dtype), alpha=m)
+                self.running_var.mul_(1.0 - m).add_(unbiased.detach().to(input.dtype), alpha=m)
+        out = centred * torch.rsqrt(var + self.eps).to(input.dtype).view(shape)
+        if self.affine:
+            out = out * self.weight.view(shape) + self.bias.view(shape)
+        return out
+
+
+def _all_reduce_autograd(values: torch.Tensor) -> torch.Tensor:
+    """Sum of ``values`` over the ranks, differentiable (the backward sums the gradients)."""
+    if _funcol is not None:
+        return _funcol.wait_tensor(_funcol.all_reduce(values, "sum", dist.group.WORLD))
+    return _dist_fn.all_reduce(values)  # pragma: no cover
+
+
+def _swap_batchnorm(module: nn.Module, make: Any) -> nn.Module:
+    """Replace every batch-norm child (recursively) by ``make(old)``, keeping the tensors."""
+    for name, child in module.named_children():
+        new = make(child)
+        if new is not child:
+            setattr(module, name, new)
+        else:
+            _swap_batchnorm(child, make)
+    return module
+
+
+def _moved(old: nn.modules.batchnorm._BatchNorm, cls: type) -> nn.Module:
+    """A ``cls`` layer holding ``old``'s very parameters and buffers (so optimisers keep them)."""
+    new = cls(old.num_features, old.eps, old.momentum, old.affine, old.track_running_stats)
+    if old.affine:
+        new.weight, new.bias = old.weight, old.bias
+    new.running_mean = old.running_mean
+    new.running_var = old.running_var
+    new.num_batches_tracked = old.num_batches_tracked
+    new.train(old.training)
+    new._rpose_original = type(old)
+    return new
+
+
+def convert_sync_batchnorm(module: nn.Module, device: torch.device | str = "cpu") -> nn.Module:
+    """Swap the batch-norm layers of ``module`` for synchronised ones, in place.
+
+    :class:`torch.nn.SyncBatchNorm` on CUDA, :class:`SyncBatchNorm` elsewhere. The
+    new layers hold the same parameter and buffer tensors (an optimiser built before
+    keeps working, the state dict keeps its keys); :func:`revert_sync_batchnorm`
+    swaps them back.
+    """
+    cls = nn.SyncBatchNorm if torch.device(device).type == "cuda" else SyncBatchNorm
+
+    def make(m: nn.Module) -> nn.Module:
+        synced = isinstance(m, (SyncBatchNorm, nn.SyncBatchNorm))
+        if isinstance(m, nn.modules.batchnorm._BatchNorm) and not synced:
+            return _moved(m, cls)
+        return m
+
+    if isinstance(module, nn.modules.batchnorm._BatchNorm):
+        return make(module)
+    return _swap_batchnorm(module, make)
+
+
+def revert_sync_batchnorm(module: nn.Module) -> nn.Module:
+    """Undo :func:`convert_sync_batchnorm` in place (the layers get their original classes)."""
+
+    def make(m: nn.Module) -> nn.Module:
+        if isinstance(m, (SyncBatchNorm, nn.SyncBatchNorm)) and hasattr(m, "_rpose_original"):
+            return _moved(m, m._rpose_original)
+        return m
+
+    return _swap_batchnorm(module, make)
+
+
+def wrap_model(model: nn.Module, device: torch.device) -> nn.Module:
+    """``model`` ready for a distributed step: synchronised batch norm inside DDP.
+
+    In one process ``model`` itself is returned. Otherwise its batch-norm layers are
+    converted in place (:func:`convert_sync_batchnorm`) and it is wrapped in
+    :class:`~torch.nn.parallel.DistributedDataParallel` (``device_ids`` set on CUDA);
+    the wrapper's ``.module`` is ``model``.
+    """
+    if not info().active:
+        return model
+    convert_sync_batchnorm(model, device)
+    ids = [device.index] if device.type == "cuda" and device.index is not None else None
+    return nn.parallel.DistributedDataParallel(model, device_ids=ids)
