@@ -3,6 +3,20 @@
 ``RPOSE_SMOKE``: when set to anything but ``""``/``"0"``, notebooks and the main
 job shrink their work (fewer frames, epochs, ...) so that the test command runs
 every notebook on tiny data in minutes. The default gives real results.
+
+``RPOSE_THREADS``: intra-op threads of the 2D CNN's ONNX Runtime session and of
+``rpose bench pipeline`` (:func:`inference_threads`, default
+:data:`DEFAULT_INFERENCE_THREADS` = 2, capped at the CPU count).
+
+``OMP_WAIT_POLICY``: importing :mod:`rposelib` sets it to ``PASSIVE`` unless it is
+already set (:data:`DEFAULT_WAIT_POLICY`), so that torch's OpenMP threads sleep
+instead of spinning while they wait; it only takes effect when ``rposelib`` is
+imported before ``torch`` (the OpenMP runtime reads it once, when torch loads it).
+Under load a spinning thread steals the core its partner needs: measured on a
+2-core CPU beside a CPU hog, 2 spinning threads ran the pipeline at a fraction of
+1 thread's speed, and PASSIVE brought them back (``rpose bench pipeline`` and
+:mod:`rposelib.pose2d.backends`). ``OMP_WAIT_POLICY=ACTIVE`` keeps the spinning
+(and ONNX Runtime's, see :func:`spin_wait`).
 """
 
 from __future__ import annotations
@@ -19,6 +33,15 @@ if TYPE_CHECKING:
 T = TypeVar("T")
 
 SMOKE_ENV = "RPOSE_SMOKE"
+THREADS_ENV = "RPOSE_THREADS"
+#: Intra-op threads for inference unless ``RPOSE_THREADS`` says otherwise (at most the CPU
+#: count). Measured beside a CPU hog on the 2-core CPU, with waiting threads asleep (PASSIVE),
+#: ITOP-like pipeline frames/s: ONNX Runtime 1 thread 11.0 / 9.6, 2 threads 15.4 / 12.2
+#: (two runs); eager 2.1 vs 4.3. With spinning waits, 2 threads collapsed (ONNX Runtime
+#: 7.1 / 3.1 frames/s; eager did not finish 30 frames in 120 s).
+DEFAULT_INFERENCE_THREADS = 2
+#: ``OMP_WAIT_POLICY`` that ``import rposelib`` sets when it is not set.
+DEFAULT_WAIT_POLICY = "PASSIVE"
 
 #: Repository root (the folder that holds ``data/`` and ``notebooks/``).
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -60,3 +83,33 @@ def torch_device(name: str) -> torch.device:
     if dev.type == "mps" and not torch.backends.mps.is_available():
         raise ConfigError(f"--device {name!r}: MPS is not available on this machine")
     return dev
+
+
+def inference_threads() -> int:
+    """Intra-op threads for inference: ``RPOSE_THREADS`` or :data:`DEFAULT_INFERENCE_THREADS`.
+
+    Raises :class:`rposelib.errors.ConfigError` when ``RPOSE_THREADS`` is not an integer >= 1.
+    """
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if not raw:
+        return max(1, min(DEFAULT_INFERENCE_THREADS, os.cpu_count() or 1))
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"{THREADS_ENV}={raw!r}: expected an integer >= 1 (threads)")
+    return n
+
+
+def spin_wait() -> bool:
+    """True when waiting threads should spin (``OMP_WAIT_POLICY=ACTIVE``), else they sleep."""
+    return os.environ.get("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY).strip().upper() == "ACTIVE"
+
+
+def set_default_wait_policy() -> None:
+    """Set ``OMP_WAIT_POLICY`` to :data:`DEFAULT_WAIT_POLICY` unless it is already set.
+
+    Called by ``import rposelib``; effective only before torch is imported.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY)

@@ -6,8 +6,10 @@
 # - the system library Open3D needs (libusb-1.0-0) is installed with apt-get
 #   when it is missing and we are root on a Debian-like system;
 # - then rposelib itself, editable, with the dev extra (jupyter, nbval, pytest,
-#   hypothesis, ruff) and the realsense extra (pyrealsense2, for recordings);
-#   where no pyrealsense2 wheel exists, without it (its tests then skip).
+#   hypothesis, ruff), the realsense extra (pyrealsense2, for recordings) and
+#   the onnx extra (onnxruntime + onnx: the fastest CPU backend of the 2D CNN);
+#   where a wheel of one of those does not exist, without it (its tests then
+#   skip, and Detector backend "auto" falls back to TorchScript).
 # A stamp file makes a second call cheap: it reinstalls only when
 # pyproject.toml changed.
 set -euo pipefail
@@ -44,8 +46,10 @@ if ! "$VENV/bin/python" -c 'import torch' >/dev/null 2>&1; then
     "$VENV/bin/python" -m pip install -q torch==2.13.0 \
         || "$VENV/bin/python" -m pip install -q 'torch>=2.2,<2.15'
 fi
-echo "[bootstrap] installing rposelib and its dev extra (and the realsense extra where a wheel exists)"
-"$VENV/bin/python" -m pip install -q -e '.[dev,realsense]' \
+echo "[bootstrap] installing rposelib and its dev extra (and the realsense and onnx extras where wheels exist)"
+"$VENV/bin/python" -m pip install -q -e '.[dev,realsense,onnx]' \
+    || "$VENV/bin/python" -m pip install -q -e '.[dev,onnx]' \
+    || "$VENV/bin/python" -m pip install -q -e '.[dev,realsense]' \
     || "$VENV/bin/python" -m pip install -q -e '.[dev]'
 "$VENV/bin/python" -m ipykernel install --sys-prefix --name python3 >/dev/null 2>&1 || true
 touch "$STAMP"

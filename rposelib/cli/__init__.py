@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from rposelib.cli import (
     bench,
     evaluate,
+    export,
     generate,
     inspect,
     notebooks,
@@ -43,6 +44,7 @@ COMMANDS = (
     ship_regressors,
     reproduce,
     notebooks,
+    export,
     bench,
 )
 

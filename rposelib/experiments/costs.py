@@ -1,4 +1,5 @@
-"""What the method costs on this CPU: frames/s of the 2D CNNs, time per stage against crowd size.
+"""What the method costs on this CPU: frames/s of the 2D CNNs, time per stage against crowd size,
+and the whole pipeline on every CNN backend side by side (:func:`backend_costs`).
 
 The study's Table 1 analogue and cost-per-person figure, notebook 05 and the
 benchmarks ``pose2d`` and ``pipeline`` (:mod:`rposelib.benchmarks`) share these
@@ -13,7 +14,10 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from rposelib.config import inference_threads
 from rposelib.pipeline import STAGES, Pipeline
+from rposelib.pose2d.backends import available_backends
+from rposelib.pose2d.detector import Detector
 from rposelib.synth import generate
 
 __all__ = [
@@ -22,7 +26,13 @@ __all__ = [
     "cnn_fps",
     "cost_per_people",
     "format_cost_table",
+    "BACKEND_SETTINGS",
+    "backend_costs",
+    "format_backend_table",
 ]
+
+#: The two workloads of the speed targets: (setting, people per frame, frames/s target).
+BACKEND_SETTINGS = (("itop", 1, 100.0), ("panoptic", 4, 40.0))
 
 #: Table 1 of the paper (GTX 1050, ITOP): parameters, frames/s and F-score per CNN.
 PAPER_TABLE1 = {
@@ -115,6 +125,111 @@ def format_cost_table(rows: list[dict]) -> str:
         f"| {r['people']} | {r['rendered']:.1f} | {r['found']:.1f} | {r['cnn']:.1f} | "
         f"{r['grouping']:.2f} | {r['lifting']:.2f} | {r['regressor']:.2f} | "
         f"{100 * r['3d'] / max(r['cnn'], 1e-9):.1f} | {r['total']:.1f} |\n"
+        for r in rows
+    )
+    return head + body
+
+
+def backend_costs(
+    backends: tuple[str, ...] | None = None,
+    settings: tuple[tuple[str, int, float], ...] = BACKEND_SETTINGS,
+    frames: int = 20,
+    threads: int | None = None,
+    variant: str = "rpose",
+    seed: int = 11,
+    progress: bool = False,
+) -> list[dict]:
+    """The whole pipeline at batch 1, one stream, flip test on, on every CNN backend.
+
+    For each setting the shipped pipeline (:meth:`Pipeline.from_pretrained`) is
+    rebuilt around a detector of each backend (same prior, regressor, lifting
+    options and person score); the frames are run one at a time, the backends in
+    turn on each frame (so that a drift of the machine's speed hits them alike),
+    after two warm-up frames each (TorchScript traces and ONNX Runtime plans a
+    new shape on its first call).
+
+    Args:
+        backends: names (default: every one installed, eager first).
+        settings: ``(setting, people per frame, target frames/s)``; ``"itop"`` frames
+            are 320x240, ``"panoptic"`` ones 512x424.
+        frames: timed frames per setting.
+        threads: intra-op threads of torch and of ONNX Runtime (default
+            :func:`rposelib.config.inference_threads`).
+        variant: pipeline variant.
+        seed: synthetic scene seed.
+        progress: a progress bar over the frames.
+
+    Returns:
+        One dict per (setting, backend): ``setting``, ``shape`` (H, W), ``people``,
+        ``found`` (mean people returned), ``backend``, the median ms of every stage,
+        ``total`` (median ms of a frame), ``fps`` (1000 / total), ``ratio`` (eager's
+        total / this total), ``target`` and ``threads``.
+    """
+    names = backends or ("eager", *[b for b in reversed(available_backends()) if b != "eager"])
+    threads = int(threads or inference_threads())
+    torch.set_num_threads(threads)
+    rows = []
+    for setting, people, target in settings:
+        base = Pipeline.from_pretrained(variant, setting)
+        path = base.detector.meta["path"]
+        pipes = {}
+        for b in names:
+            det = Detector.from_checkpoint(path, backend=b, threads=threads, flip_test=True)
+            pipes[b] = Pipeline(
+                det,
+                base.prior,
+                base.regressor,
+                variant,
+                lift_options=base.lift_options,
+                person_score=base.person_score,
+            )
+        fs = generate(setting, frames + 2, seed, people=(people, people))
+        cam = fs[0].camera
+        for pipe in pipes.values():
+            for f in fs[:2]:
+                pipe(f.depth, cam)
+        times = {b: {k: [] for k in (*STAGES, "total")} for b in names}
+        found = dict.fromkeys(names, 0)
+        for f in tqdm(fs[2:], desc=f"{setting} frames", disable=not progress, leave=False):
+            for b, pipe in pipes.items():
+                found[b] += len(pipe(f.depth, cam))
+                t = pipe.last_timings
+                for k in STAGES:
+                    times[b][k].append(1000 * t[k])
+                times[b]["total"].append(1000 * sum(t[k] for k in STAGES))
+        eager_total = float(np.median(times[names[0]]["total"]))
+        for b in names:
+            ms = {k: float(np.median(v)) for k, v in times[b].items()}
+            rows.append(
+                {
+                    "setting": setting,
+                    "shape": tuple(cam.shape),
+                    "people": people,
+                    "found": found[b] / frames,
+                    "backend": b,
+                    **ms,
+                    "fps": 1000.0 / ms["total"],
+                    "ratio": eager_total / ms["total"],
+                    "target": target,
+                    "threads": threads,
+                }
+            )
+    return rows
+
+
+def format_backend_table(rows: list[dict]) -> str:
+    """The rows of :func:`backend_costs` as a Markdown table (ratio: to the first backend)."""
+    head = (
+        "| frames | people | backend | CNN ms | grouping ms | lifting+prior ms | regressor ms "
+        "| total ms | frames/s | vs eager | target frames/s | met |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {r['setting']} {r['shape'][1]}x{r['shape'][0]} "
+        f"| {r['people']} ({r['found']:.1f} found) "
+        f"| {r['backend']} | {r['cnn']:.2f} | {r['grouping']:.2f} | {r['lifting']:.2f} "
+        f"| {r['regressor']:.2f} | {r['total']:.2f} | {r['fps']:.1f} | {r['ratio']:.2f}x "
+        f"| {r['target']:g} | {'yes' if r['fps'] >= r['target'] else 'no'} |\n"
         for r in rows
     )
     return head + body

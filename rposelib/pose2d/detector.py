@@ -9,8 +9,15 @@ pixels of the input.
 
 Example::
 
-    det = Detector.from_checkpoint("data/pose2d/mpm_synth.pt")
+    det = Detector.from_checkpoint("data/pose2d/mpm_synth.pt")   # backend="auto"
     keypoints = det(frame.depth)[0]        # (P, J, 3) u, v, score
+
+Backends (:mod:`rposelib.pose2d.backends`): the CNN runs eagerly in PyTorch
+(``"eager"``, the reference and :class:`Detector`'s default, since a model that is
+still training changes its weights), in channels-last memory format, as a
+frozen TorchScript trace (``"traced"``) or in ONNX Runtime (``"onnx"``, the
+``onnx`` extra). :meth:`Detector.from_checkpoint` picks ``"auto"``: the fastest
+one installed. All of them give the same maps within 1e-5.
 """
 
 from __future__ import annotations
@@ -30,7 +37,15 @@ from rposelib.config import DATA_DIR
 from rposelib.errors import CheckpointError, ShapeError, ValueRangeError, describe_array
 from rposelib.metrics.pose2d import evaluate_2d_frames
 from rposelib.pose2d.augment import scale_matrix
-from rposelib.pose2d.base import DEFAULT_INPUT_SCALE
+from rposelib.pose2d.backends import (
+    BackendUnavailableError,
+    CNNBackend,
+    export_onnx,
+    make_backend,
+    onnxruntime_installed,
+    resolve_backend,
+)
+from rposelib.pose2d.base import DEFAULT_INPUT_SCALE, PAD_VALUE
 from rposelib.pose2d.grouping import GroupingParams, group
 from rposelib.pose2d.models import PoseCNN, build_model, model_config, normalize_depth
 from rposelib.skeleton import FLIP_PERM, LIMB_FLIP_PERM
@@ -73,7 +88,15 @@ class Detector:
         device: torch device.
         flip_test: also run the CNN on the mirrored frame and average the maps
             (mirrored back, left/right channels swapped with ``FLIP_PERM`` and
-            ``LIMB_FLIP_PERM``, PAF x components negated); twice the CNN time.
+            ``LIMB_FLIP_PERM``, PAF x components negated); twice the CNN work
+            (the other backends run both in one batch).
+        backend: how to run the CNN: ``"eager"`` (the model's own forward),
+            ``"channels_last"``, ``"traced"``, ``"onnx"`` or ``"auto"`` (the
+            fastest installed); see :mod:`rposelib.pose2d.backends`. A backend other
+            than eager snapshots the weights: call :meth:`set_backend` after
+            changing them.
+        threads: ONNX Runtime intra-op threads (None:
+            :func:`rposelib.config.inference_threads`).
     """
 
     def __init__(
@@ -84,6 +107,8 @@ class Detector:
         batch_size: int = 8,
         device: str | torch.device = "cpu",
         flip_test: bool = False,
+        backend: str = "eager",
+        threads: int | None = None,
     ) -> None:
         if not isinstance(model, PoseCNN):
             raise ShapeError(f"Detector needs a PoseCNN, got {type(model).__name__}")
@@ -96,19 +121,52 @@ class Detector:
         self.device = torch.device(device)
         self.flip_test = bool(flip_test)
         self.meta: dict[str, Any] = {}
+        self.threads = threads
+        self._backend: CNNBackend | None = None
+        self.backend = "eager"
+        self.set_backend(backend)
 
     @property
     def stride(self) -> int:
         return int(self.model.stride)
 
+    def set_backend(self, backend: str = "auto") -> Detector:
+        """Run the CNN through ``backend`` from now on (and rebuild it from the current weights).
+
+        Args:
+            backend: ``"auto"`` or one of :data:`rposelib.pose2d.backends.BACKENDS`.
+
+        Returns:
+            self; :attr:`backend` holds the resolved name.
+
+        Raises:
+            ConfigError: unknown name, or a CPU-only backend on a GPU.
+            BackendUnavailableError: ``"onnx"`` without ONNX Runtime installed.
+        """
+        self.model.eval()
+        self.backend = resolve_backend(backend, self.device)  # errors now, the build on first use
+        self._backend = None
+        return self
+
+    def _runner(self) -> CNNBackend | None:
+        """The built backend (None for eager), built from the current weights on first use."""
+        if self._backend is None and self.backend != "eager":
+            self._backend = make_backend(self.backend, self.model, self.device, self.threads)
+        return self._backend
+
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike | None = None, **overrides: Any) -> Detector:
+    def from_checkpoint(
+        cls, path: str | os.PathLike | None = None, backend: str = "auto", **overrides: Any
+    ) -> Detector:
         """Load a detector saved by :func:`rposelib.pose2d.train.train` (kind ``"pose2d"``).
 
         Args:
             path: the checkpoint (default: the pretrained MPM in ``data/``).
+            backend: how to run the CNN (default ``"auto"``: the fastest installed;
+                see :mod:`rposelib.pose2d.backends`).
             **overrides: constructor arguments that replace the stored ones
-                (``input_scale``, ``params``, ``batch_size``, ``device``).
+                (``input_scale``, ``params``, ``batch_size``, ``device``,
+                ``flip_test``, ``threads``).
         """
 
         path = DATA_DIR / DEFAULT_CHECKPOINT if path is None else path
@@ -129,13 +187,63 @@ class Detector:
             "flip_test": bool(cfg.get("flip_test", False)),
         }
         kwargs.update(overrides)
-        det = cls(model, **kwargs)
+        det = cls(model, backend=backend, **kwargs)
         det.meta = {
             "path": str(path),
             "trained_on": ckpt.get("trained_on"),
             "extra": {k: v for k, v in (ckpt.get("extra") or {}).items() if k != "optimizer"},
         }
         return det
+
+    def export_onnx(self, path: str | os.PathLike) -> dict[str, Any]:
+        """Write the CNN's final stage as an ONNX graph (dynamic batch, height and width).
+
+        The graph's contract is :func:`rposelib.pose2d.backends.export_onnx`'s; the
+        detector's input scale, flip test and grouping thresholds are recorded in
+        its metadata. Where ONNX Runtime is installed, the file is run once on a
+        synthetic input of each sensor's resized size and compared with the eager
+        model.
+
+        Args:
+            path: the ``.onnx`` file to write.
+
+        Returns:
+            ``{"path", "bytes", "max_abs_diff"}`` (the largest difference of the
+            heatmaps and PAFs from eager, None without ONNX Runtime).
+
+        Raises:
+            BackendUnavailableError: when the exporter's packages are missing.
+        """
+        meta = {"input_scale": self.input_scale, "flip_test": self.flip_test}
+        meta["grouping"] = self.params.to_dict()
+        try:
+            data = export_onnx(self.model, path, metadata=meta)
+        except ImportError as exc:
+            raise BackendUnavailableError(
+                f"exporting to ONNX needs the onnx packages ({exc}); "
+                "install them with pip install 'rposelib[onnx]'"
+            ) from None
+        diff = None
+        if onnxruntime_installed():
+            probe = Detector(self.model, self.input_scale, self.params, self.batch_size)
+            probe.flip_test, probe.threads = self.flip_test, self.threads
+            probe.set_backend("onnx")
+            rng = np.random.default_rng(0)
+            diff = 0.0
+            for hw in ((240, 320), (424, 512)):
+                x = rng.uniform(0.5, 4.0, (1, *hw)).astype(np.float32)
+                for a, b in zip(probe.predict_maps(x), self._eager_maps(x), strict=True):
+                    diff = max(diff, float(np.abs(a - b).max()))
+        return {"path": str(path), "bytes": len(data), "max_abs_diff": diff}
+
+    def _eager_maps(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict_maps` through the eager model whatever :attr:`backend` is."""
+        saved = self.backend, self._backend
+        self.backend, self._backend = "eager", None
+        try:
+            return self.predict_maps(depth)
+        finally:
+            self.backend, self._backend = saved
 
     def config(self) -> dict[str, Any]:
         """What a checkpoint stores to rebuild this detector."""
@@ -183,6 +291,8 @@ class Detector:
         w = small.shape[2]
         if self.flip_test and w % s:
             small = np.pad(small, ((0, 0), (0, 0), (0, s - w % s)))  # zeros: no reading
+        if self._runner() is not None:
+            return self._predict_backend(small, (w + s - 1) // s)
         for i in range(0, len(small), self.batch_size):
             x = torch.from_numpy(normalize_depth(small[i : i + self.batch_size]))[:, None]
             hm, pf = self.model(x.to(self.device))[-1]
@@ -199,6 +309,37 @@ class Detector:
             gw = (w + s - 1) // s
             heats.append(hm[..., :gw].float().cpu().numpy())
             pafs.append(pf[..., :gw].float().cpu().numpy())
+        return np.concatenate(heats), np.concatenate(pafs)
+
+    def _predict_backend(self, small: np.ndarray, gw: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict_maps` through :attr:`_backend`: the same maps as the eager loop.
+
+        ``small``: (B, h, w) resized depth (width already padded for the flip test);
+        ``gw``: grid columns to keep. The frame and its mirror run as one batch,
+        both padded right and bottom like ``PoseCNN.forward`` pads them.
+        """
+        assert self._backend is not None
+        m = int(self.model.input_multiple)
+        _, h, w = small.shape
+        gh, gw_all = self.model.output_shape(h, w)
+        pad = ((0, 0), (0, 0), (0, (-h) % m), (0, (-w) % m))
+        perm = np.r_[FLIP_PERM, len(FLIP_PERM)]  # background stays last
+        lp = np.stack([2 * LIMB_FLIP_PERM, 2 * LIMB_FLIP_PERM + 1], axis=1).ravel()
+        heats, pafs = [], []
+        for i in range(0, len(small), self.batch_size):
+            x = normalize_depth(small[i : i + self.batch_size])[:, None]
+            n = len(x)
+            if self.flip_test:
+                x = np.concatenate([x, x[..., ::-1]])
+            hm, pf = self._backend(np.pad(x, pad, constant_values=PAD_VALUE))
+            hm, pf = hm[..., :gh, :gw_all], pf[..., :gh, :gw_all]
+            if self.flip_test:
+                hf, pff = hm[n:, perm, :, ::-1], pf[n:][:, lp, :, ::-1]
+                pff[:, 0::2] = -pff[:, 0::2]
+                hm = 0.5 * (hm[:n] + hf)
+                pf = 0.5 * (pf[:n] + pff)
+            heats.append(np.ascontiguousarray(hm[..., :gw], dtype=np.float32))
+            pafs.append(np.ascontiguousarray(pf[..., :gw], dtype=np.float32))
         return np.concatenate(heats), np.concatenate(pafs)
 
     def __call__(self, depth: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
