@@ -21,6 +21,7 @@ from rposelib.datasets.shards import (  # noqa: E402
     load_frames,
     load_tiny,
     read_shard,
+    shard_progress,
     tiny_path,
     write_shard,
     write_shards,
@@ -236,3 +237,40 @@ def test_round_trip_property(tmp_path_factory, counts, mm, shard_size, seed):
     assert len(ds) == len(frames)
     for a, b in zip(frames, ds, strict=True):
         _equal(a, b)
+
+
+def test_manifest_marks_incomplete_sets_and_resume(tmp_path, frames):
+    out = tmp_path / "m"
+
+    def stopped():
+        yield from frames[:3]
+        raise KeyboardInterrupt  # the writer is stopped after 3 frames
+
+    with pytest.raises(KeyboardInterrupt):
+        write_shards(stopped(), out, shard_size=2, meta={"seed": 1})
+    (out / "shard-00001.npz.tmp").write_bytes(b"partial")  # as a kill mid-write leaves it
+    with pytest.raises(DataFormatError, match="incomplete"):
+        load_frames(out)
+    with pytest.raises(DataFormatError, match="incomplete"):
+        ShardDataset(out)
+    prog = shard_progress(out)
+    assert prog.exists and not prog.complete and prog.frames_done == 2
+    with pytest.raises(ValueRangeError, match="resume"):
+        write_shards(frames[2:], out, shard_size=2, meta={"seed": 2}, resume=True)
+    paths = write_shards(frames[prog.frames_done :], out, shard_size=2, meta={"seed": 1},
+                         resume=True)  # fmt: skip
+    assert [p.name for p in paths] == ["shard-00000.npz", "shard-00001.npz", "shard-00002.npz"]
+    assert not list(out.glob("*.tmp"))
+    back = load_frames(out)
+    assert len(back) == len(frames)
+    for a, b in zip(frames, back, strict=True):
+        np.testing.assert_array_equal(a.depth, b.depth)
+    assert shard_progress(out).complete
+    # a truncated or stray shard in a complete set is refused
+    (out / "extra.npz").write_bytes(paths[0].read_bytes())
+    with pytest.raises(DataFormatError, match="not listed"):
+        load_frames(out)
+    (out / "extra.npz").unlink()
+    paths[1].write_bytes(paths[1].read_bytes()[:-10])
+    with pytest.raises(DataFormatError, match="bytes"):
+        load_frames(out)

@@ -33,7 +33,21 @@ number of millimetres below 65.536 m (the synthetic sensor models quantise to
 mm), so the round trip is exact either way. Masks are stored as an instance
 map, so the people of a frame must not share mask pixels. A damaged, truncated
 or foreign file raises :class:`~rposelib.errors.DataFormatError` naming the
-file and the key.
+file and the key; every array header is checked before anything is allocated.
+
+A set written by :func:`write_shards` has a manifest, ``<prefix>-manifest.json``
+(format ``rposelib-shard-manifest-v1``): the shard size, the writer's ``meta``,
+and for every finished shard its file name, frame count and byte size, plus
+``"complete": true`` once the last shard is written. The manifest is created
+(incomplete) before the first shard and rewritten after each one, so a stopped
+writer leaves a set that :func:`list_shards` (hence :func:`load_frames`,
+:class:`ShardDataset` and ``rpose inspect``) refuses with a clear message, and
+that :func:`shard_progress` describes for a writer that resumes it
+(``write_shards(..., resume=True)``). Leftover ``<prefix>-*.npz.tmp`` files of
+an interrupted write are removed by the next :func:`write_shards` into the folder.
+Folders written before manifests existed are read as before, except that a set
+whose shards say ``rpose generate`` was asked for more frames than they hold is
+refused as incomplete.
 """
 
 from __future__ import annotations
@@ -41,10 +55,9 @@ from __future__ import annotations
 import json
 import lzma
 import os
-import zipfile
-import zlib
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +65,7 @@ import numpy as np
 
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR
+from rposelib.datasets.files import MAX_ARRAY_BYTES, read_npz_arrays
 from rposelib.errors import ConfigError, DataFormatError, ShapeError, ValueRangeError
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import NUM_JOINTS
@@ -67,6 +81,10 @@ __all__ = [
     "frames_from_spec",
     "write_shards",
     "write_shard",
+    "MANIFEST_FORMAT",
+    "ShardProgress",
+    "shard_progress",
+    "manifest_path",
     "read_shard",
     "load_frames",
     "list_shards",
@@ -76,6 +94,7 @@ __all__ = [
 ]
 
 FORMAT = "rposelib-shard-v1"
+MANIFEST_FORMAT = "rposelib-shard-manifest-v1"
 _KEYS = (
     "format",
     "depth_encoding",
@@ -121,9 +140,15 @@ def _decode_depth(path: Path, encoding: str, blob: np.ndarray, shape: np.ndarray
             f"shard {path}: key 'depth_shape' is {shape.tolist()}, expected (N, H, W)"
         )
     shp = tuple(int(x) for x in shape)
+    need = 2 * int(np.prod(shp, dtype=object))
+    if need > MAX_ARRAY_BYTES or (shp[0] > 0 and (shp[1] > 16384 or shp[2] > 16384)):
+        raise DataFormatError(
+            f"shard {path}: key 'depth_shape' claims {shp} ({need / 2**30:.3g} GiB of uint16), "
+            "more than a shard holds; refused before decoding"
+        )
     if encoding == "uint16_mm_dx_lzma" and blob.dtype == np.uint8 and blob.ndim == 1:
         try:
-            raw = lzma.decompress(blob.tobytes())
+            raw = lzma.LZMADecompressor().decompress(blob.tobytes(), max_length=need + 1)
         except lzma.LZMAError as exc:
             raise DataFormatError(
                 f"shard {path}: key 'depth' is not a valid LZMA stream ({exc})"
@@ -227,9 +252,13 @@ def write_shard(
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path
 
 
@@ -243,6 +272,111 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"meta value of type {type(o).__name__} is not JSON serialisable")
 
 
+def manifest_path(out_dir: str | os.PathLike, prefix: str = "shard") -> Path:
+    """``out_dir/<prefix>-manifest.json``, the manifest of a shard set."""
+    return Path(out_dir) / f"{prefix}-manifest.json"
+
+
+@dataclass
+class ShardProgress:
+    """How far a shard set in a folder got (see :func:`shard_progress`).
+
+    Attributes:
+        manifest: the manifest file (it may not exist).
+        exists: whether there is a manifest.
+        complete: whether the manifest marks the set complete.
+        shards: the finished shard files, in order.
+        frames_done: frames in those shards: a resuming writer starts at this frame.
+        shard_size: frames per shard of the set (None without a manifest).
+        meta: the writer's meta (None without a manifest).
+    """
+
+    manifest: Path
+    exists: bool = False
+    complete: bool = False
+    shards: list[Path] = field(default_factory=list)
+    frames_done: int = 0
+    shard_size: int | None = None
+    meta: dict | None = None
+
+
+def _read_manifest(path: Path) -> dict:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise DataFormatError(f"shard manifest {path} is not readable JSON ({exc})") from None
+    ok = (
+        isinstance(doc, dict)
+        and doc.get("format") == MANIFEST_FORMAT
+        and isinstance(doc.get("complete"), bool)
+        and isinstance(doc.get("shards"), list)
+        and all(
+            isinstance(e, dict)
+            and isinstance(e.get("name"), str)
+            and "/" not in e["name"]
+            and isinstance(e.get("frames"), int)
+            and isinstance(e.get("bytes"), int)
+            for e in doc["shards"]
+        )
+    )
+    if not ok:
+        raise DataFormatError(
+            f"shard manifest {path} is not a {MANIFEST_FORMAT} file (expected format, complete, "
+            "and shards: [{name, frames, bytes}])"
+        )
+    return doc
+
+
+def _write_manifest(path: Path, doc: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(json.dumps(doc, indent=1, sort_keys=True), encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def shard_progress(out_dir: str | os.PathLike, prefix: str = "shard") -> ShardProgress:
+    """What a shard set in ``out_dir`` holds, for a writer that resumes it.
+
+    Only shards listed in the manifest count (a shard file renamed into place
+    just before the writer stopped, but not yet listed, is redone).
+
+    Raises:
+        DataFormatError: an unreadable manifest, or a listed shard that is missing
+            or whose size changed.
+    """
+    mpath = manifest_path(out_dir, prefix)
+    if not mpath.is_file():
+        return ShardProgress(mpath)
+    doc = _read_manifest(mpath)
+    shards = []
+    for e in doc["shards"]:
+        p = mpath.parent / e["name"]
+        size = p.stat().st_size if p.is_file() else -1
+        if size != e["bytes"]:
+            found = "missing" if size < 0 else f"{size} bytes"
+            raise DataFormatError(
+                f"shard {p} is listed in {mpath} with {e['bytes']} bytes but is {found}; "
+                "the set was changed after it was written (rewrite it with --overwrite)"
+            )
+        shards.append(p)
+    return ShardProgress(
+        mpath,
+        exists=True,
+        complete=bool(doc["complete"]),
+        shards=shards,
+        frames_done=int(sum(e["frames"] for e in doc["shards"])),
+        shard_size=doc.get("shard_size"),
+        meta=doc.get("meta"),
+    )
+
+
+def _plain_meta(meta: dict | None) -> dict:
+    return json.loads(json.dumps(meta or {}, default=_json_default))
+
+
 def write_shards(
     frames: Iterable[Frame],
     out_dir: str | os.PathLike,
@@ -252,21 +386,36 @@ def write_shards(
     prefix: str = "shard",
     overwrite: bool = False,
     compression: int = LZMA_PRESET,
+    resume: bool = False,
 ) -> list[Path]:
     """Write frames (any iterable, consumed lazily) to ``out_dir/<prefix>-00000.npz``, ...
 
+    A manifest (``<prefix>-manifest.json``) is written before the first shard,
+    updated after each and marked complete after the last (see the module
+    docstring); leftover ``<prefix>-*.npz.tmp`` files are removed first.
+
     Args:
-        frames: the frames, e.g. :func:`rposelib.synth.iter_frames`.
+        frames: the frames, e.g. :func:`rposelib.synth.iter_frames`. With
+            ``resume``, only the frames from ``shard_progress(out_dir).frames_done`` on.
         out_dir: the folder (created if missing).
         shard_size: frames per shard, >= 1.
         meta: JSON-serialisable provenance stored in every shard.
         prefix: file name prefix.
-        overwrite: remove existing ``<prefix>-*.npz`` files in ``out_dir`` first;
-            otherwise their presence is an error.
+        overwrite: remove existing ``<prefix>-*.npz`` files (and the manifest) in
+            ``out_dir`` first; otherwise their presence is an error.
         compression: LZMA preset 0-9 of the depth streams.
+        resume: continue an incomplete set written with the same ``shard_size``
+            and ``meta``: its finished shards are kept, shards it did not list are
+            removed, and ``frames`` continue it. A complete set is returned as is
+            (``frames`` is not consumed); no set at all starts a new one.
 
     Returns:
-        The shard paths, in order.
+        The shard paths of the whole set, in order.
+
+    Raises:
+        ValueRangeError: bad ``shard_size``, no frames, shards already there
+            (without ``overwrite`` or ``resume``), or a set to resume that was
+            written with another ``shard_size`` or ``meta``.
     """
     if (
         isinstance(shard_size, bool)
@@ -276,54 +425,106 @@ def write_shards(
         raise ValueRangeError(f"shard_size must be an integer >= 1, got {shard_size!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    for leftover in out.glob(f"{prefix}-*.npz.tmp"):
+        leftover.unlink()
+    mpath = manifest_path(out, prefix)
+    plain = _plain_meta(meta)
     old = sorted(out.glob(f"{prefix}-*.npz"))
-    if old:
-        if not overwrite:
+    paths: list[Path] = []
+    entries: list[dict] = []
+    progress = shard_progress(out, prefix) if resume and not overwrite else None
+    if progress is not None and progress.exists:
+        if progress.shard_size != int(shard_size) or progress.meta != plain:
             raise ValueRangeError(
-                f"{out} already holds {len(old)} shard(s) ({old[0].name}, ...); "
-                "pass overwrite=True (rpose generate --overwrite) or choose another folder"
+                f"cannot resume the shard set in {out}: it was written with shard_size "
+                f"{progress.shard_size} and meta {progress.meta}, not {int(shard_size)} and "
+                f"{plain}; rewrite it with overwrite=True (rpose generate --overwrite)"
+            )
+        if progress.complete:
+            return progress.shards
+        doc = _read_manifest(mpath)
+        entries = list(doc["shards"])
+        paths = list(progress.shards)
+        for p in old:
+            if p not in paths:
+                p.unlink()
+    elif old or mpath.exists():
+        if not overwrite and not resume:
+            what = f"{len(old)} shard(s) ({old[0].name}, ...)" if old else f"a manifest {mpath}"
+            raise ValueRangeError(
+                f"{out} already holds {what}; pass overwrite=True (rpose generate --overwrite) "
+                "or choose another folder"
+            )
+        if resume and not overwrite:
+            raise ValueRangeError(
+                f"cannot resume the shard set in {out}: it has shards but no manifest (written "
+                "by an older rposelib); rewrite it with overwrite=True"
             )
         for p in old:
             p.unlink()
-    paths: list[Path] = []
+        if mpath.exists():
+            mpath.unlink()
+    doc = {
+        "format": MANIFEST_FORMAT,
+        "complete": False,
+        "prefix": prefix,
+        "shard_size": int(shard_size),
+        "meta": plain,
+        "shards": entries,
+    }
+    _write_manifest(mpath, doc)
+
+    def flush(buf: list[Frame]) -> None:
+        name = out / f"{prefix}-{len(paths):05d}.npz"
+        paths.append(write_shard(buf, name, meta, compression=compression))
+        entries.append({"name": name.name, "frames": len(buf), "bytes": name.stat().st_size})
+        _write_manifest(mpath, doc)
+
     buf: list[Frame] = []
     for f in frames:
         buf.append(f)
         if len(buf) == shard_size:
-            name = out / f"{prefix}-{len(paths):05d}.npz"
-            paths.append(write_shard(buf, name, meta, compression=compression))
+            flush(buf)
             buf = []
     if buf:
-        name = out / f"{prefix}-{len(paths):05d}.npz"
-        paths.append(write_shard(buf, name, meta, compression=compression))
+        flush(buf)
     if not paths:
+        mpath.unlink()
         raise ValueRangeError(f"write_shards({out}): no frames to write")
+    doc["complete"] = True
+    doc["frames"] = int(sum(e["frames"] for e in entries))
+    _write_manifest(mpath, doc)
     return paths
 
 
 # -- reading ------------------------------------------------------------------------------------
-_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, TypeError)
-
-
 class _Shard:
     """Raw arrays of one shard, validated."""
 
     def __init__(self, path: Path):
         self.path = path
+        if not path.is_file():
+            raise DataFormatError(f"shard {path} does not exist")
         try:
-            z = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise DataFormatError(f"shard {path} does not exist") from None
-        except _ERRORS as exc:
-            raise DataFormatError(f"shard {path} is not a readable .npz file ({exc})") from None
-        with z:
-            missing = [k for k in _KEYS if k not in z.files]
-            if missing:
+            a = read_npz_arrays(path, _KEYS, what=f"{FORMAT} shard")
+        except DataFormatError as exc:
+            raise DataFormatError(f"shard {exc}") from None
+        missing = [k for k in _KEYS if k not in a]
+        if missing:
+            raise DataFormatError(
+                f"shard {path} lacks key(s) {missing}; expected a {FORMAT} file with keys {_KEYS}"
+            )
+        for key in ("format", "depth_encoding", "frames_json", "shard_json"):
+            if a[key].shape != () or a[key].dtype.kind != "U":
                 raise DataFormatError(
-                    f"shard {path} lacks key(s) {missing}; "
-                    f"expected a {FORMAT} file with keys {_KEYS}"
+                    f"shard {path}: key {key!r} has shape {a[key].shape} {a[key].dtype}, "
+                    "expected a () str"
                 )
-            a = {k: self._get(z, k) for k in _KEYS}
+        if a["depth_shape"].dtype.kind not in "iu":
+            raise DataFormatError(
+                f"shard {path}: key 'depth_shape' has dtype {a['depth_shape'].dtype}, "
+                "expected int64 (N, H, W)"
+            )
         fmt = str(a["format"])
         if fmt != FORMAT:
             raise DataFormatError(f"shard {path}: key 'format' is {fmt!r}, expected {FORMAT!r}")
@@ -349,7 +550,11 @@ class _Shard:
             cams = fj["cameras"]
             metas = fj["meta"]
             self.shard_meta = json.loads(str(a["shard_json"]))
-        except (ValueError, KeyError, TypeError) as exc:
+            if not (isinstance(cams, list) and isinstance(metas, list)):
+                raise TypeError("'cameras' and 'meta' must be lists")
+            if not all(isinstance(m, dict) for m in metas):
+                raise TypeError("every 'meta' entry must be an object")
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
             raise DataFormatError(
                 f"shard {path}: key 'frames_json' is not valid JSON ({exc})"
             ) from None
@@ -362,6 +567,8 @@ class _Shard:
             cache: dict[str, Camera] = {}
             self.cameras = []
             for c in cams:
+                if not isinstance(c, dict):
+                    raise TypeError(f"camera entry is a {type(c).__name__}, expected an object")
                 key = json.dumps(c, sort_keys=True)
                 if key not in cache:
                     cache[key] = Camera.from_dict(c)
@@ -374,14 +581,6 @@ class _Shard:
         self.depth = depth
         self.a = a
         self.offsets = np.concatenate([[0], np.cumsum(a["num_people"])]).astype(np.int64)
-
-    def _get(self, z, key: str) -> np.ndarray:
-        try:
-            return z[key]
-        except _ERRORS as exc:
-            raise DataFormatError(
-                f"shard {self.path}: key {key!r} cannot be read (truncated or damaged file: {exc})"
-            ) from None
 
     def _expect(self, a: dict, key: str, shape: tuple, dtype) -> None:
         arr = a[key]
@@ -427,35 +626,97 @@ def read_shard(path: str | os.PathLike) -> list[Frame]:
 
 
 def list_shards(path: str | os.PathLike) -> list[Path]:
-    """The shard files at ``path``: the file itself, or the sorted ``*.npz`` files of a folder."""
+    """The shard files at ``path``: the file itself, or the shards of a folder.
+
+    A folder with a manifest (written by :func:`write_shards`) gives the shards
+    it lists, after checking that the set is complete, that every listed file
+    has the size recorded, and that no other ``.npz`` file lies beside them. A
+    folder without one (written before manifests) gives its sorted ``*.npz`` files.
+
+    Raises:
+        DataFormatError: no such path, no shards, an incomplete set (a writer
+            that stopped, e.g. an interrupted ``rpose generate``), a shard missing
+            or changed since it was written, or stray ``.npz`` files.
+    """
     p = Path(path)
     if p.is_dir():
         files = sorted(p.glob("*.npz"))
-        if not files:
+        manifests = sorted(p.glob("*-manifest.json"))
+        if not manifests:
+            if not files:
+                raise DataFormatError(f"folder {p} holds no .npz shard files")
+            return files
+        listed: list[Path] = []
+        for m in manifests:
+            prog = shard_progress(p, m.name[: -len("-manifest.json")])
+            if not prog.complete:
+                raise DataFormatError(
+                    f"shard set {p} is incomplete: {m.name} lists {len(prog.shards)} finished "
+                    f"shard(s), {prog.frames_done} frames, and is not marked complete (the writer "
+                    "stopped, e.g. an interrupted rpose generate); resume it (write_shards(..., "
+                    "resume=True)) or rewrite it (rpose generate --overwrite)"
+                )
+            listed.extend(prog.shards)
+        stray = sorted(set(files) - set(listed))
+        if stray:
+            raise DataFormatError(
+                f"shard set {p}: {len(stray)} .npz file(s) not listed in its manifest "
+                f"({stray[0].name}, ...); expected only the shards {manifests[0].name} lists "
+                "(remove them, or rewrite the set with --overwrite)"
+            )
+        if not listed:
             raise DataFormatError(f"folder {p} holds no .npz shard files")
-        return files
+        return listed
     if p.is_file():
         return [p]
     raise DataFormatError(f"shard path {p} does not exist")
 
 
+def _check_generated_count(path: Path, metas: list[dict], total: int) -> None:
+    """A folder without a manifest: refuse it when ``rpose generate`` meant more frames."""
+    if not metas or not Path(path).is_dir() or any(Path(path).glob("*-manifest.json")):
+        return
+    m = metas[0]
+    if not (isinstance(m, dict) and str(m.get("command", "")).startswith("rpose generate")):
+        return
+    want = m.get("frames")
+    if isinstance(want, int) and not isinstance(want, bool) and want != total:
+        raise DataFormatError(
+            f"shard set {path} is incomplete: it holds {total} frames but its shards say "
+            f"{m['command']!r} was asked for {want} (the writer stopped); rewrite it with "
+            "rpose generate --overwrite"
+        )
+
+
 def load_frames(path: str | os.PathLike) -> list[Frame]:
-    """All frames of a shard file or of a folder of shards, in order."""
-    return [f for s in list_shards(path) for f in read_shard(s)]
+    """All frames of a shard file or of a folder of shards, in order (see :func:`list_shards`)."""
+    frames: list[Frame] = []
+    metas = []
+    for f in list_shards(path):
+        s = _Shard(f)
+        metas.append(s.shard_meta)
+        frames.extend(s.frame(k) for k in range(len(s)))
+    _check_generated_count(Path(path), metas, len(frames))
+    return frames
 
 
-def _peek_count(path: Path) -> int:
+def _peek(path: Path) -> tuple[int, dict]:
+    """Frame count and shard meta of a shard, reading only two small arrays."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if "num_people" not in z.files:
-                raise DataFormatError(
-                    f"shard {path} lacks key 'num_people'; expected a {FORMAT} file"
-                )
-            return int(z["num_people"].shape[0])
-    except DataFormatError:
-        raise
-    except _ERRORS as exc:
-        raise DataFormatError(f"shard {path} is not a readable .npz file ({exc})") from None
+        a = read_npz_arrays(path, ("num_people", "shard_json"), what=f"{FORMAT} shard")
+    except DataFormatError as exc:
+        raise DataFormatError(f"shard {exc}") from None
+    if "num_people" not in a:
+        raise DataFormatError(f"shard {path} lacks key 'num_people'; expected a {FORMAT} file")
+    if a["num_people"].ndim != 1:
+        raise DataFormatError(
+            f"shard {path}: key 'num_people' has shape {a['num_people'].shape}, expected (N,)"
+        )
+    try:
+        meta = json.loads(str(a["shard_json"])) if "shard_json" in a else {}
+    except (ValueError, RecursionError):
+        meta = {}
+    return int(a["num_people"].shape[0]), meta
 
 
 class ShardDataset(_TorchDataset):
@@ -472,7 +733,9 @@ class ShardDataset(_TorchDataset):
 
     def __init__(self, path: str | os.PathLike, cache_size: int = 4):
         self.files = list_shards(path)
-        counts = [_peek_count(f) for f in self.files]
+        peeks = [_peek(f) for f in self.files]
+        counts = [c for c, _ in peeks]
+        _check_generated_count(Path(path), [m for _, m in peeks], int(sum(counts)))
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self._cache: OrderedDict[int, _Shard] = OrderedDict()
         self.cache_size = max(1, int(cache_size))
