@@ -87,6 +87,8 @@ MIN_PLAUSIBLE_MAX_M = 0.1
 MAX_ARRAY_BYTES = 1 << 30
 #: No person is taller (or wider, arms spread) than this many metres.
 MAX_PERSON_EXTENT_M = 2.5
+#: A person (8 or more valid joints) spans at least this many metres along some axis.
+MIN_PERSON_EXTENT_M = 0.2
 #: File suffixes :func:`read_depth_file` understands.
 DEPTH_SUFFIXES = (".npy", ".npz", ".mat", ".png")
 #: How many example ids a report keeps per skip reason.
@@ -238,13 +240,16 @@ def check_joints_range(
     units: str = "metres",
     max_distance: float = AUTO_METRES_MAX,
     max_extent: float = MAX_PERSON_EXTENT_M,
+    min_extent: float = MIN_PERSON_EXTENT_M,
 ) -> None:
     """Raise :class:`UnitsError` when joints cannot be a person in front of a depth sensor.
 
     A valid joint farther than ``max_distance`` metres from the camera on any
     axis, or a person whose valid joints span more than ``max_extent`` metres
     along an axis (taller than any person), is a units error: millimetres or
-    centimetres read as metres.
+    centimetres read as metres. A person with at least 8 valid joints that
+    span less than ``min_extent`` metres on every axis is the opposite error
+    (metres read as centimetres).
 
     Args:
         joints_m: (..., J, 3) joints already converted to metres (camera or world frame).
@@ -276,6 +281,14 @@ def check_joints_range(
     if has.any():
         extent = (hi - lo)[has].max(axis=1)
         k = int(np.argmax(extent))
+        many = okf[has].sum(axis=1) >= 8
+        if many.any() and extent[many].min() < min_extent:
+            small = float(extent[many].min())
+            raise UnitsError(
+                f"{where}: a person spans only {small:.4g} m after reading the coordinates as "
+                f"{units}, smaller than any person ({min_extent:g} m); the numbers look like "
+                "metres where the file should hold its own units"
+            )
         if extent[k] > max_extent:
             person = int(np.flatnonzero(has)[k])
             raise UnitsError(
@@ -328,18 +341,34 @@ def _npy_header(fh: Any, where: str, available: int) -> tuple[tuple[int, ...], b
 
 def _read_npy_body(fh: Any, where: str, shape, fortran: bool, dtype: np.dtype) -> np.ndarray:
     count = int(np.prod(shape, dtype=np.int64)) if shape else 1
-    data = fh.read(count * dtype.itemsize)
-    if len(data) != count * dtype.itemsize:
+    data = bytearray(count * dtype.itemsize)
+    got = fh.readinto(data) if data else 0
+    while got < len(data):
+        more = fh.readinto(memoryview(data)[got:])
+        if not more:
+            break
+        got += more
+    if got != count * dtype.itemsize:
         raise DataFormatError(
-            f"{where}: holds {len(data)} bytes of array data, expected {count * dtype.itemsize} "
+            f"{where}: holds {got} bytes of array data, expected {count * dtype.itemsize} "
             f"for {shape} {dtype}; the file is truncated or damaged"
         )
     arr = np.frombuffer(data, dtype=dtype, count=count)
     order = "F" if fortran else "C"
-    return arr.reshape(shape, order=order).copy()
+    return arr.reshape(shape, order=order)
 
 
-def read_npy_array(path: str | Path) -> np.ndarray:
+def _depth_shape(shape: tuple[int, ...], dtype: np.dtype, where: str) -> None:
+    """Refuse, from its header, an array that cannot be a depth image or a stack of them."""
+    lo, hi = SIZE_RANGE
+    if len(shape) not in (2, 3) or not all(lo <= s <= hi for s in shape[-2:]):
+        raise DataFormatError(
+            f"{where}: the header claims a {shape} {dtype} array; expected a depth image (H, W) "
+            f"or a stack (T, H, W) with {lo}..{hi} pixels per side (refused before reading)"
+        )
+
+
+def read_npy_array(path: str | Path, shape_check=None) -> np.ndarray:
     """A ``.npy`` file's array, its header checked before anything is allocated.
 
     Raises:
@@ -355,11 +384,16 @@ def read_npy_array(path: str | Path) -> np.ndarray:
     where = f"{path}"
     with open(path, "rb") as fh:
         shape, fortran, dtype = _npy_header(fh, where, size)
+        if shape_check is not None:
+            shape_check(shape, dtype, where)
         return _read_npy_body(fh, where, shape, fortran, dtype)
 
 
 def read_npz_arrays(
-    path: str | Path, keys: tuple[str, ...] | None = None, what: str = ".npz archive"
+    path: str | Path,
+    keys: tuple[str, ...] | None = None,
+    what: str = ".npz archive",
+    shape_check=None,
 ) -> dict[str, np.ndarray]:
     """Arrays of an ``.npz`` archive (all, or only ``keys``), every header checked first.
 
@@ -372,6 +406,8 @@ def read_npz_arrays(
         keys: the arrays to read (without ``.npy``); missing ones are simply absent
             from the result. None reads all.
         what: what the file should be, for messages (``"shard"``, ``"limb prior"``).
+        shape_check: optional ``f(shape, dtype, where)`` that raises for a header
+            the caller cannot use, called before the data is read.
 
     Raises:
         DataFormatError: not a zip archive, a damaged member (CRC, zlib, truncation),
@@ -396,6 +432,8 @@ def read_npz_arrays(
             try:
                 with zf.open(info) as fh:
                     shape, fortran, dtype = _npy_header(fh, where, int(info.file_size))
+                    if shape_check is not None:
+                        shape_check(shape, dtype, where)
                     out[key] = _read_npy_body(fh, where, shape, fortran, dtype)
             except DataFormatError:
                 raise
@@ -417,7 +455,7 @@ def read_npz_arrays(
 
 # -- readers ----------------------------------------------------------------------------
 def _load_npy(path: Path) -> np.ndarray:
-    return read_npy_array(path)
+    return read_npy_array(path, _depth_shape)
 
 
 def _load_mat(path: Path, key: str) -> np.ndarray:
@@ -493,7 +531,7 @@ def _load_png(path: Path) -> np.ndarray:
 
 
 def _load_npz(path: Path, key: str) -> np.ndarray:
-    arrays = read_npz_arrays(path, (key,), what=".npz archive")
+    arrays = read_npz_arrays(path, (key,), what=".npz archive", shape_check=_depth_shape)
     if key not in arrays:
         try:
             with zipfile.ZipFile(path) as zf:

@@ -692,10 +692,10 @@ class PanopticKinectSequence(torch.utils.data.Dataset):
                 f"kinect.depth.{name}.univ_time",
                 "a list of ms",
             )
-            if dt.ndim != 1:
+            if dt.ndim != 1 or dt.size == 0:
                 raise DataFormatError(
                     f"{kp} [kinect.depth.{name}.univ_time]: has {describe_array(dt)}, "
-                    "expected a flat list of ms"
+                    "expected a non-empty flat list of ms"
                 )
             n_frames = mm.shape[0]
             rep["frames_total"] += n_frames

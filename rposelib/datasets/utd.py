@@ -86,7 +86,7 @@ import torch.utils.data
 from scipy.io.matlab import MatReadError
 
 from rposelib.camera import ITOP_XTION, Camera
-from rposelib.datasets.files import log_report, new_report, note_skip
+from rposelib.datasets.files import check_joints_range, log_report, new_report, note_skip
 from rposelib.errors import DataFormatError, ValueRangeError, describe_array
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
@@ -222,7 +222,23 @@ VISIBLE_NEAR_M = 0.30
 
 _NAME_RE = re.compile(r"^a(\d+)_s(\d+)_t(\d+)_(depth|skeleton)\.mat$")
 _FLIP_XY = np.array([-1.0, -1.0, 1.0], dtype=np.float32)
-_MAT_ERRORS = (ValueError, OSError, NotImplementedError, MatReadError, zlib.error, struct.error)
+#: What scipy's MAT-file parser raises on damaged files (bit flips reach all of these).
+_MAT_ERRORS = (
+    ValueError,
+    OSError,
+    NotImplementedError,
+    MatReadError,
+    zlib.error,
+    struct.error,
+    TypeError,
+    EOFError,
+    IndexError,
+    KeyError,
+    AttributeError,
+    UnicodeDecodeError,
+    MemoryError,
+    OverflowError,
+)
 # MAT-file v5 data-type codes of the real part -> numpy dtype (MathWorks "MAT-File Format").
 _MI_DTYPES = {
     1: np.int8,
@@ -429,7 +445,13 @@ def _peek_mat5(path: Path) -> tuple[str, tuple[int, ...], np.dtype | None] | Non
                 f"{path}: truncated ({size} bytes, its first variable needs {136 + nbytes}); "
                 "expected a complete MATLAB 5 MAT-file"
             )
-        raw = zlib.decompressobj().decompress(f.read(min(nbytes, 4096)), 512)
+        try:
+            raw = zlib.decompressobj().decompress(f.read(min(nbytes, 4096)), 512)
+        except zlib.error as exc:
+            raise DataFormatError(
+                f"{path}: not a readable MATLAB 5 MAT-file (its compressed variable is damaged: "
+                f"{exc})"
+            ) from None
     try:
         t, _ = struct.unpack("<II", raw[:8])
         if t != 14:  # miMATRIX
@@ -669,6 +691,7 @@ class UTDDataset(torch.utils.data.Dataset):
                     "expected the same T in both files of a sequence"
                 )
             j3, ok = _map_skeleton(skel)
+            check_joints_range(j3, ok, f"{sp} [{SKELETON_KEY}]", units="metres (the release's)")
             n_bad_joints += int((~ok[: T - SKELETON_LAG]).sum())
             self.depth_paths.append(dp)
             self.skeleton_paths.append(sp)
