@@ -277,6 +277,7 @@ class Pipeline:
         lift_options: LiftOptions | dict | None = None,
         person_score: str | os.PathLike | PersonScore | None = "auto",
         int8: bool | str = "auto",
+        backend: str = "auto",
     ) -> Pipeline:
         """Build a pipeline from checkpoint files (default: the ones shipped in ``data/``).
 
@@ -298,10 +299,13 @@ class Pipeline:
                 ``"auto"`` = for the shipped regressors in :data:`INT8_SHIPPED` (their
                 measured mAP loss is < 0.5) when this torch has a quantised engine,
                 fp32 for any other regressor file.
+            backend: how the 2D CNN runs (:mod:`rposelib.pose2d.backends`: ``"eager"``,
+                ``"channels_last"``, ``"traced"``, ``"onnx"``); ``"auto"`` = the fastest
+                one installed.
         """
         paths = default_paths(setting, variant)
         det_path = Path(detector or paths["detector"])
-        det = Detector.from_checkpoint(det_path, device=device)
+        det = Detector.from_checkpoint(det_path, backend=backend, device=device)
         if isinstance(person_score, str) and person_score == "auto":
             score = default_person_score(det_path)
         elif person_score is None or isinstance(person_score, PersonScore):

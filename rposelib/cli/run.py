@@ -19,6 +19,7 @@ from pathlib import Path
 
 from rposelib.datasets.sources import open_source
 from rposelib.pipeline import PIPELINE_VARIANTS, Pipeline
+from rposelib.pose2d.backends import BACKENDS
 from rposelib.pose3d.tracking import OneEuroParams, TrackerConfig
 from rposelib.runner import OUTPUTS, run_source
 
@@ -67,6 +68,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--regressor", type=Path, default=None, help="regressor checkpoint")
     p.add_argument("--prior", type=Path, default=None, help="limb prior file")
     p.add_argument("--batch-size", type=int, default=1, help="frames per CNN batch (default 1)")
+    p.add_argument(
+        "--backend",
+        choices=("auto", *BACKENDS),
+        default="auto",
+        help="how the 2D CNN runs (default auto: the fastest installed, ONNX Runtime first)",
+    )
     p.add_argument("--no-smoothing", action="store_true", help="no One-Euro smoothing of joints")
     p.add_argument(
         "--min-cutoff", type=float, default=OneEuroParams().min_cutoff_hz, help="One-Euro Hz"
@@ -116,6 +123,7 @@ def run_run(args: argparse.Namespace) -> int:
         detector=args.detector,
         prior=args.prior,
         regressor=args.regressor,
+        backend=args.backend,
     )
     smoothing = None if args.no_smoothing else OneEuroParams(args.min_cutoff, args.beta)
     tracker = TrackerConfig(min_hits=args.min_hits, max_misses=args.max_misses, smoothing=smoothing)
@@ -131,7 +139,9 @@ def run_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
-    print(f"rpose run: setting {setting}, variant {args.variant}")
+    print(
+        f"rpose run: setting {setting}, variant {args.variant}, CNN backend {pipe.detector.backend}"
+    )
     for line in summary.lines():
         print(f"rpose run: {line}")
     if summary.frames == 0:
