@@ -53,6 +53,7 @@ __all__ = [
     "backend_for",
     "rank_device",
     "session",
+    "ensure_group",
     "barrier",
     "broadcast_object",
     "all_gather_objects",
@@ -172,10 +173,21 @@ def session(device: torch.device | str = "cpu") -> Iterator[DistInfo]:
     Yields:
         This process's :class:`DistInfo`.
     """
+    yield ensure_group(device)
+
+
+def ensure_group(device: torch.device | str = "cpu") -> DistInfo:
+    """Initialise the process group if ``torchrun`` asked for one and it is not yet up.
+
+    What :func:`session` does, as a call: the trainers use it so that calling them
+    directly from a script under ``torchrun`` works too.
+
+    Returns:
+        This process's :class:`DistInfo`.
+    """
     where = env_info()
     if not where.active or (dist.is_available() and dist.is_initialized()):
-        yield info()
-        return
+        return info()
     if not dist.is_available():
         raise ConfigError("WORLD_SIZE > 1 but this torch build has no torch.distributed")
     dev = rank_device(device, where)
@@ -183,7 +195,7 @@ def session(device: torch.device | str = "cpu") -> Iterator[DistInfo]:
         torch.cuda.set_device(dev)
     dist.init_process_group(backend_for(dev), timeout=_timeout())
     atexit.register(_destroy)
-    yield info()
+    return info()
 
 
 def _destroy() -> None:

@@ -379,7 +379,7 @@ def train(
         raise ConfigError(f"epochs and batch_size must be >= 1, got {cfg.epochs}, {cfg.batch_size}")
     if not 0.0 <= cfg.ema < 1.0:
         raise ConfigError(f"ema (weight-average decay) must be in [0, 1), got {cfg.ema}")
-    where = distributed.info()
+    where = distributed.ensure_group(device)
     world, rank = where.world_size, where.rank
     streams = where.active if augment_streams is None else bool(augment_streams)
     progress = progress and where.is_main

@@ -318,7 +318,7 @@ def train_regressor(
         (``epoch, lr, train_loss, val_loss, val_mpjpe_cm, val_ap10, seconds``).
         Under ``torchrun`` every rank returns the same model and history.
     """
-    where = distributed.info()
+    where = distributed.ensure_group(device)
     world, rank = where.world_size, where.rank
     progress = progress and where.is_main
     if len(train) < 2:
