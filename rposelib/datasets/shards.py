@@ -55,6 +55,7 @@ from __future__ import annotations
 import json
 import lzma
 import os
+import zipfile
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -253,13 +254,25 @@ def write_shard(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+        _write_npz_compressed(tmp, arrays)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def _write_npz_compressed(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Like :func:`numpy.savez_compressed`, but byte-for-byte reproducible: the zip
+    members carry a fixed time stamp instead of the time they were written, so the
+    same frames always give the same file (``rpose generate --workers N`` included)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w") as fh:
+                np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
 
 
 def _json_default(o: Any) -> Any:
