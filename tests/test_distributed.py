@@ -161,10 +161,10 @@ def test_generate_two_workers_write_the_same_shards(tmp_path: Path) -> None:
         assert _generate(out, workers) == 0
     names = sorted(p.name for p in one.glob("*.npz"))
     assert names == sorted(p.name for p in two.glob("*.npz")) and len(names) == 3
-    for name in names:
-        # every stored byte of every array is equal; the zip headers also carry the
-        # time each member was written, which no two runs share
-        assert _members(one / name) == _members(two / name), name
+    for name in [*names, "shard-manifest.json"]:
+        # byte for byte: the shard writer fixes the zip members' time stamps
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name
+    assert _members(one / names[0]) == _members(two / names[0])
 
 
 if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "worker":
