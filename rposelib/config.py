@@ -65,23 +65,38 @@ def torch_device(name: str) -> torch.device:
     """The torch device called ``name`` (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"mps"``).
 
     Raises :class:`rposelib.errors.ConfigError` naming the device when it is not
-    a valid device string or is not available on this machine.
+    a valid device string or is not available on this machine (a torch built
+    without CUDA raises a bare ``AssertionError`` later, on the first tensor).
     """
     # imported here: this ground-floor module (the smoke switch, the folders) needs no torch
     import torch
 
+    if isinstance(name, torch.device):
+        name = str(name)
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(
+            f"device {name!r} is not a torch device; expected 'cpu', 'cuda', 'cuda:N' or 'mps'"
+        )
     try:
         dev = torch.device(name)
-    except (RuntimeError, TypeError) as exc:
-        raise ConfigError(f"--device {name!r} is not a torch device ({exc})") from None
+    except (RuntimeError, TypeError, ValueError):
+        raise ConfigError(
+            f"device {name!r} is not a torch device; expected 'cpu', 'cuda', 'cuda:N' or 'mps'"
+        ) from None
+    if dev.type not in ("cpu", "cuda", "mps"):
+        raise ConfigError(
+            f"device {name!r}: rposelib runs on 'cpu', 'cuda', 'cuda:N' or 'mps', not {dev.type!r}"
+        )
     if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"--device {name!r}: this torch ({torch.__version__}) sees no CUDA GPU")
+        raise ConfigError(
+            f"device {name!r}: this torch ({torch.__version__}) sees no CUDA GPU; use 'cpu'"
+        )
     if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
         raise ConfigError(
-            f"--device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible"
+            f"device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible"
         )
     if dev.type == "mps" and not torch.backends.mps.is_available():
-        raise ConfigError(f"--device {name!r}: MPS is not available on this machine")
+        raise ConfigError(f"device {name!r}: MPS is not available on this machine; use 'cpu'")
     return dev
 
 

@@ -37,7 +37,7 @@ import torch
 from tqdm.auto import tqdm
 
 from rposelib.camera import Camera
-from rposelib.config import DATA_DIR
+from rposelib.config import DATA_DIR, torch_device
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
 from rposelib.metrics import PartTable, frame_errors
@@ -303,9 +303,10 @@ class Pipeline:
                 ``"channels_last"``, ``"traced"``, ``"onnx"``); ``"auto"`` = the fastest
                 one installed.
         """
+        dev = torch_device(device)  # a clear ConfigError before any file is read
         paths = default_paths(setting, variant)
         det_path = Path(detector or paths["detector"])
-        det = Detector.from_checkpoint(det_path, backend=backend, device=device)
+        det = Detector.from_checkpoint(det_path, backend=backend, device=dev)
         if isinstance(person_score, str) and person_score == "auto":
             score = default_person_score(det_path)
         elif person_score is None or isinstance(person_score, PersonScore):
@@ -355,7 +356,21 @@ class Pipeline:
         if isinstance(depth, (list, tuple)):
             if not depth:
                 return np.zeros((0, *camera.shape), np.float32)
-            depth = np.stack([np.asarray(d) for d in depth])
+            frames = [np.asarray(f) for f in depth]
+            for i, f in enumerate(frames):
+                # each frame on its own: numpy would promote a uint16 mm frame among floats
+                if not np.issubdtype(f.dtype, np.floating) or f.shape != camera.shape:
+                    raise ShapeError(
+                        f"depth frame {i} has {describe_array(f)}, expected (H, W) = "
+                        f"{camera.shape} float32 metres for camera {camera.name!r} (read "
+                        "millimetre files with rposelib.datasets.files.read_depth_file)"
+                    )
+                if f.dtype != frames[0].dtype:
+                    raise ShapeError(
+                        f"depth frame {i} is {f.dtype} but frame 0 is {frames[0].dtype}; "
+                        "expected every frame float32 metres"
+                    )
+            depth = np.stack(frames)
         d = np.asarray(depth)
         if d.ndim == 2:
             d = d[None]

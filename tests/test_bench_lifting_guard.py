@@ -17,9 +17,9 @@ def test_bench_lifting_guard_smoke(tmp_path, capsys):
         text = (tmp_path / "t.md").read_text()
         assert "R-Pose, plain" in text and "R-Pose, max_gap 0.5 m" in text
         assert "lifted, plain" in text and "matched" in text
-        assert len(list(tmp_path.glob("guard-kp-itop-6-3-4-*.pkl"))) == 1
+        assert len(list(tmp_path.glob("guard-kp-itop-6-3-4-*.npz"))) == 1
         mod.main(argv)  # the second run reads the cached detections
-        assert len(list(tmp_path.glob("guard-kp-*.pkl"))) == 1
+        assert len(list(tmp_path.glob("guard-kp-*.npz"))) == 1
     finally:
         torch.set_num_threads(before)
     assert "R-Pose mAP" in capsys.readouterr().out

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import pickle
+import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -51,17 +52,56 @@ def split_frames(preset: str, split: str, n: int) -> list[list]:
     return list(synth_chunks(preset, n, SPLIT_SEEDS[split]))
 
 
+def save_detections(path: Path, kps: dict[str, list[list[np.ndarray]]]) -> Path:
+    """Write per-split, per-chunk, per-frame keypoints as one ``.npz`` (no pickle), atomically.
+
+    Array ``"{split}/{chunk}/{frame}"`` holds that frame's (P, J, 3) float32
+    keypoints; ``"layout"`` is JSON ``{split: [frames per chunk]}``.
+    """
+    arrays = {
+        f"{s}/{c}/{f}": np.asarray(kp, dtype=np.float32)
+        for s, chunks in kps.items()
+        for c, chunk in enumerate(chunks)
+        for f, kp in enumerate(chunk)
+    }
+    layout = {s: [len(chunk) for chunk in chunks] for s, chunks in kps.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, layout=np.asarray(json.dumps(layout)), **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def load_detections(path: Path) -> dict[str, list[list[np.ndarray]]] | None:
+    """Keypoints written by :func:`save_detections`, or None when the file is unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            layout = json.loads(str(z["layout"]))
+            return {
+                s: [[z[f"{s}/{c}/{f}"] for f in range(n)] for c, n in enumerate(counts)]
+                for s, counts in layout.items()
+            }
+    except Exception as exc:  # noqa: BLE001 - any damage means: detect again
+        print(f"cached detections {path} are unreadable ({type(exc).__name__}); detecting again")
+        return None
+
+
 def detections(preset: str, frames: dict[str, list[list]], cache: Path, source) -> dict:
-    """Per split, per chunk, the detector's keypoints (cached)."""
+    """Per split, per chunk, the detector's keypoints (cached as ``.npz``)."""
     det = find_detector()
     digest = hashlib.sha256(det.read_bytes()).hexdigest()[:12] if det else "none"
     sizes = "-".join(str(sum(len(c) for c in frames[s])) for s in ("train", "val", "test"))
-    path = cache / f"guard-kp-{preset}-{sizes}-{digest}.pkl"
+    path = cache / f"guard-kp-{preset}-{sizes}-{digest}.npz"
     if path.is_file():
-        return pickle.loads(path.read_bytes())
+        kps = load_detections(path)
+        if kps is not None:
+            return kps
     kps = {s: [source(c) for c in chunks] for s, chunks in frames.items()}
-    cache.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(pickle.dumps(kps))
+    save_detections(path, kps)
     return kps
 
 

@@ -23,6 +23,8 @@ one installed. All of them give the same maps within 1e-5.
 from __future__ import annotations
 
 import itertools
+import math
+import numbers
 import os
 from collections.abc import Sequence
 from dataclasses import replace
@@ -33,8 +35,14 @@ import numpy as np
 import torch
 
 from rposelib.checkpoints import load_checkpoint
-from rposelib.config import DATA_DIR
-from rposelib.errors import CheckpointError, ShapeError, ValueRangeError, describe_array
+from rposelib.config import DATA_DIR, torch_device
+from rposelib.errors import (
+    CheckpointError,
+    ConfigError,
+    ShapeError,
+    ValueRangeError,
+    describe_array,
+)
 from rposelib.metrics.pose2d import evaluate_2d_frames
 from rposelib.pose2d.augment import scale_matrix
 from rposelib.pose2d.backends import (
@@ -54,6 +62,27 @@ __all__ = ["Detector", "resize_depth", "tune_grouping", "DEFAULT_CHECKPOINT"]
 
 #: The pretrained MPM committed with the library (trained on synthetic data).
 DEFAULT_CHECKPOINT = "pose2d/mpm_synth.pt"
+
+
+#: Resize factors the detector accepts: a factor read from a damaged checkpoint
+#: (``100`` makes a 320x240 frame a 32000x24000 input) is refused instead of allocated.
+INPUT_SCALE_RANGE: tuple[float, float] = (0.05, 2.0)
+#: Most frames per forward pass.
+MAX_BATCH_SIZE = 1024
+
+
+def _in_range(value: Any, lo: float, hi: float) -> bool:
+    """Whether ``value`` is a real number (not a bool) in ``[lo, hi]``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    return math.isfinite(float(value)) and lo <= float(value) <= hi
+
+
+def _short(value: Any) -> str:
+    """``value`` for a message: its repr, cut to 80 characters, and its type."""
+    text = repr(value)
+    text = text if len(text) <= 80 else text[:77] + "..."
+    return f"{text} ({type(value).__name__})"
 
 
 def resize_depth(depth: np.ndarray, scale: float) -> np.ndarray:
@@ -112,8 +141,21 @@ class Detector:
     ) -> None:
         if not isinstance(model, PoseCNN):
             raise ShapeError(f"Detector needs a PoseCNN, got {type(model).__name__}")
-        if not input_scale > 0:
-            raise ValueRangeError(f"input_scale must be > 0, got {input_scale}")
+        if not _in_range(input_scale, *INPUT_SCALE_RANGE):
+            lo, hi = INPUT_SCALE_RANGE
+            raise ValueRangeError(
+                f"input_scale must be a number in [{lo}, {hi}] (the resize factor of the frame "
+                f"before the CNN), got {input_scale!r}"
+            )
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int | np.integer):
+            raise ValueRangeError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if not 1 <= batch_size <= MAX_BATCH_SIZE:
+            raise ValueRangeError(
+                f"batch_size must be in [1, {MAX_BATCH_SIZE}] frames, got {batch_size!r}"
+            )
+        if params is not None and not isinstance(params, GroupingParams):
+            raise ConfigError(f"params must be GroupingParams, got {type(params).__name__}")
+        device = torch_device(device) if isinstance(device, str) else device
         self.model = model.to(device).eval()
         self.input_scale = float(input_scale)
         self.params = params or GroupingParams()
@@ -172,19 +214,47 @@ class Detector:
         path = DATA_DIR / DEFAULT_CHECKPOINT if path is None else path
         ckpt = load_checkpoint(path, kind="pose2d")
         cfg = dict(ckpt["config"])
+        # other keys (the training settings, ...) are provenance, not needed to run
+        mcfg = cfg.get("model")
+        if not isinstance(mcfg, dict) or not isinstance(mcfg.get("arch"), str):
+            raise CheckpointError(
+                f"{path} [config][model]: is {_short(mcfg)}, expected a dict with 'arch' "
+                "(a string) and the architecture's options"
+            )
+        scale = cfg.get("input_scale", DEFAULT_INPUT_SCALE)
+        if not _in_range(scale, *INPUT_SCALE_RANGE):
+            lo, hi = INPUT_SCALE_RANGE
+            raise CheckpointError(
+                f"{path} [config][input_scale]: is {_short(scale)}, expected a number in "
+                f"[{lo}, {hi}] (the resize factor of the frame before the CNN)"
+            )
+        flip = cfg.get("flip_test", False)
+        if not isinstance(flip, bool):
+            raise CheckpointError(
+                f"{path} [config][flip_test]: is {_short(flip)}, expected True or False"
+            )
         try:
-            mcfg = dict(cfg["model"])
-            arch = mcfg.pop("arch")
-            model = build_model(arch, **mcfg)
+            gp = GroupingParams.from_dict(cfg.get("grouping", {}), f"{path} [config][grouping]")
+        except ConfigError as exc:
+            raise CheckpointError(str(exc)) from None
+        mcfg = dict(mcfg)
+        arch = mcfg.pop("arch")
+        try:
+            model = build_model(arch, **{str(k): v for k, v in mcfg.items()})
+        except ConfigError as exc:
+            raise CheckpointError(f"{path} [config][model]: {exc}") from None
+        try:
             model.load_state_dict(ckpt["state_dict"])
-        except (KeyError, RuntimeError) as exc:
-            raise CheckpointError(f"{path}: cannot rebuild the pose CNN ({exc})") from exc
-        gp = GroupingParams(**cfg.get("grouping", {}))
+        except RuntimeError as exc:
+            first = str(exc).strip().splitlines()[0][:300]
+            raise CheckpointError(
+                f"{path}: the weights do not fit the {arch!r} model its config describes ({first})"
+            ) from None
         kwargs: dict[str, Any] = {
             # checkpoints written before the factor was recorded were trained at the default
-            "input_scale": float(cfg.get("input_scale", DEFAULT_INPUT_SCALE)),
+            "input_scale": float(scale),
             "params": gp,
-            "flip_test": bool(cfg.get("flip_test", False)),
+            "flip_test": flip,
         }
         kwargs.update(overrides)
         det = cls(model, backend=backend, **kwargs)

@@ -32,6 +32,9 @@ run over the 14 limbs and the matched pairs (a handful per limb).
 
 from __future__ import annotations
 
+import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -39,7 +42,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 from scipy.optimize import linear_sum_assignment
 
-from rposelib.errors import ShapeError, ValueRangeError, describe_array
+from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.pose2d.targets import grid_to_canvas
 from rposelib.skeleton import LIMB_ORDER, LIMBS, NUM_JOINTS, NUM_LIMBS
 
@@ -80,8 +83,68 @@ class GroupingParams:
     min_person_score: float = 0.2
     subpixel: bool = True
 
+    def __post_init__(self) -> None:
+        for name, (kind, lo, hi) in _PARAM_RANGES.items():
+            v = getattr(self, name)
+            if kind is bool:
+                ok = isinstance(v, bool | np.bool_)
+            elif kind is int:
+                ok = isinstance(v, int | np.integer) and not isinstance(v, bool) and lo <= v <= hi
+            else:
+                ok = (
+                    isinstance(v, numbers.Real)
+                    and not isinstance(v, bool)
+                    and math.isfinite(float(v))
+                    and lo <= float(v) <= hi
+                )
+            if not ok:
+                what = "an int" if kind is int else "a number"
+                want = "True or False" if kind is bool else f"{what} in [{lo}, {hi}]"
+                raise ValueRangeError(f"GroupingParams.{name} must be {want}, got {v!r}")
+
+    @classmethod
+    def from_dict(cls, values: Any, where: str = "grouping") -> GroupingParams:
+        """Params from a stored dict (a checkpoint's ``config["grouping"]``).
+
+        Args:
+            values: mapping of field name to value (missing fields keep their defaults).
+            where: what to name in the message (e.g. the checkpoint's path).
+
+        Raises:
+            ConfigError: ``values`` is not a mapping, has unknown keys, or a value of
+                the wrong type or out of range.
+        """
+        if not isinstance(values, Mapping):
+            raise ConfigError(
+                f"{where}: grouping is a {type(values).__name__}, expected a dict of "
+                f"{sorted(_PARAM_RANGES)}"
+            )
+        unknown = sorted(str(k) for k in set(values) - set(_PARAM_RANGES))
+        if unknown:
+            raise ConfigError(
+                f"{where}: unknown grouping option(s) {unknown}; expected some of "
+                f"{sorted(_PARAM_RANGES)}"
+            )
+        try:
+            return cls(**values)
+        except ValueRangeError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+#: field -> (type, lowest, highest) accepted by :class:`GroupingParams`.
+_PARAM_RANGES: dict[str, tuple[type, float, float]] = {
+    "peak_threshold": (float, 0.0, 1.0),
+    "nms_size": (int, 1, 15),
+    "paf_samples": (int, 2, 100),
+    "paf_threshold": (float, -1.0, 1.0),
+    "min_sample_fraction": (float, 0.0, 1.0),
+    "min_parts": (int, 1, 100),  # more than J joints: nobody passes
+    "min_person_score": (float, 0.0, 2.0),
+    "subpixel": (bool, 0, 1),
+}
 
 
 @dataclass

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import Any, Final
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -43,6 +44,7 @@ from rposelib.skeleton import NUM_JOINTS, NUM_LIMBS
 
 __all__ = [
     "ARCHITECTURES",
+    "OPTION_RANGES",
     "MAX_DEPTH_M",
     "PAD_VALUE",
     "PoseCNN",
@@ -63,6 +65,24 @@ ARCHITECTURES: Final[dict[str, type[PoseCNN]]] = {
     "mpm": MPM,
     "rpm": RPM,
     "hg": StackedHourglass,
+}
+
+
+#: option -> (lowest, highest) integer value :func:`build_model` accepts: wide enough for
+#: every published configuration, narrow enough that a damaged config cannot ask for
+#: gigabytes of weights or activations.
+OPTION_RANGES: Final[dict[str, tuple[int, int]]] = {
+    "num_joints": (1, 100),
+    "num_limbs": (1, 200),
+    "num_stages": (1, 12),
+    "num_stacks": (1, 8),
+    "width": (1, 1024),
+    "stem_channels": (1, 1024),
+    "inter_channels": (1, 1024),
+    "hg_channels": (1, 1024),
+    "stage_depth": (1, 32),
+    "depth": (1, 6),
+    "blocks": (1, 16),
 }
 
 
@@ -101,12 +121,24 @@ def build_model(
     cls = ARCHITECTURES[arch.lower()]
     class_name = cls.__name__
     allowed = set(getattr(cls, "CONFIG_KEYS", ()))
-    unknown = sorted(set(config) - allowed)
+    unknown = sorted(str(k) for k in set(config) - allowed)
     if unknown:
         raise ConfigError(
             f"build_model({arch!r}): unknown option(s) {unknown}; "
             f"{class_name} accepts {sorted(allowed)}"
         )
+    sizes = {"num_joints": num_joints, "num_limbs": num_limbs, **config}
+    for key, value in sizes.items():
+        lo, hi = OPTION_RANGES.get(key, (1, 4096))
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | np.integer)
+            or not lo <= value <= hi
+        ):
+            raise ConfigError(
+                f"build_model({arch!r}): option {key} must be an integer in [{lo}, {hi}], "
+                f"got {value!r}"
+            )
     if seed is None:
         return cls(num_joints=num_joints, num_limbs=num_limbs, **config)
     with torch.random.fork_rng(devices=[]):

@@ -73,6 +73,12 @@ _PLAIN_RECORD: dict[str, Any] = {
 }
 
 
+#: Largest window side (pixels) of the missing-depth search that :class:`LiftOptions` accepts.
+MAX_WINDOW = 1023
+#: Largest ``window_metres`` / ``max_gap`` (metres) that :class:`LiftOptions` accepts.
+MAX_LIFT_METRES = 20.0
+
+
 @dataclass(frozen=True)
 class LiftOptions:
     """How landmarks are lifted: the window search and the ``max_gap`` guard.
@@ -97,18 +103,31 @@ class LiftOptions:
     max_gap: float | None = 0.5
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.window, int) and self.window >= 1):
-            raise ValueRangeError(f"LiftOptions.window must be an int >= 1, got {self.window!r}")
-        if not (isinstance(self.max_window, int) and self.max_window >= self.window):
+        def is_int(v: Any) -> bool:
+            return isinstance(v, int) and not isinstance(v, bool)
+
+        if not (is_int(self.window) and 1 <= self.window <= MAX_WINDOW):
             raise ValueRangeError(
-                f"LiftOptions.max_window must be an int >= window ({self.window}), "
-                f"got {self.max_window!r}"
+                f"LiftOptions.window must be an int in [1, {MAX_WINDOW}] pixels, "
+                f"got {self.window!r}"
+            )
+        if not (is_int(self.max_window) and self.window <= self.max_window <= MAX_WINDOW):
+            raise ValueRangeError(
+                f"LiftOptions.max_window must be an int in [window ({self.window}), "
+                f"{MAX_WINDOW}] pixels, got {self.max_window!r}"
             )
         for name in ("window_metres", "max_gap"):
             v = getattr(self, name)
-            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            ok = (
+                isinstance(v, int | float)
+                and not isinstance(v, bool)
+                and math.isfinite(v)
+                and 0 < v <= MAX_LIFT_METRES
+            )
+            if v is not None and not ok:
                 raise ValueRangeError(
-                    f"LiftOptions.{name} must be None (off) or > 0 metres, got {v!r}"
+                    f"LiftOptions.{name} must be None (off) or in (0, {MAX_LIFT_METRES:g}] "
+                    f"metres, got {v!r}"
                 )
 
     @classmethod

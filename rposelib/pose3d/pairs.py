@@ -41,7 +41,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
+import tempfile
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -65,6 +68,12 @@ from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.people import lift_people
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.skeleton import NUM_JOINTS, SPINE_JOINTS
+
+log = logging.getLogger(__name__)
+#: Suffix of the temporary file :meth:`LiftedSet.save` writes before renaming it.
+TMP_SUFFIX = ".tmp.npz"
+#: Age (seconds) after which a temporary cache file counts as left by a stopped writer.
+STALE_TMP_S = 600.0
 
 __all__ = [
     "KeypointSource",
@@ -281,14 +290,21 @@ class LiftedSet:
         """Write an ``.npz`` (atomically)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.tmp.npz")
-        np.savez_compressed(
-            tmp,
-            **{k: getattr(self, k) for k in self._ARRAYS},
-            n_frames=np.int64(self.n_frames),
-            info=np.asarray(json.dumps(self.info, sort_keys=True, default=str)),
-        )
-        os.replace(tmp, path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=TMP_SUFFIX, dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(
+                    fh,
+                    **{k: getattr(self, k) for k in self._ARRAYS},
+                    n_frames=np.int64(self.n_frames),
+                    info=np.asarray(json.dumps(self.info, sort_keys=True, default=str)),
+                )
+            os.chmod(tmp, 0o644)  # mkstemp makes it private; a cache is readable like data
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
         return path
 
     @classmethod
@@ -302,8 +318,13 @@ class LiftedSet:
                     raise DataFormatError(f"{path} lacks arrays {missing}")
                 d = {k: z[k] for k in cls._ARRAYS}
                 return cls(**d, n_frames=int(z["n_frames"]), info=json.loads(str(z["info"])))
-        except (OSError, ValueError) as exc:
-            raise DataFormatError(f"{path} is not a lifted-pairs .npz: {exc}") from exc
+        except DataFormatError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zipfile, zlib, EOF, ...: all mean damaged
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise DataFormatError(
+                f"{path} is not a readable lifted-pairs .npz ({type(exc).__name__}: {first})"
+            ) from None
 
     @classmethod
     def concatenate(cls, sets: Sequence[LiftedSet]) -> LiftedSet:
@@ -519,6 +540,28 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+def remove_stale_temporaries(folder: str | os.PathLike, min_age_s: float = STALE_TMP_S) -> int:
+    """Delete the ``.*.tmp.npz`` files a stopped :meth:`LiftedSet.save` left in ``folder``.
+
+    Only files older than ``min_age_s`` go (a younger one may be another
+    process's write in progress). Returns how many were removed (each is logged).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    now = time.time()
+    n = 0
+    for tmp in folder.glob(f".*{TMP_SUFFIX}"):
+        try:
+            if now - tmp.stat().st_mtime >= min_age_s:
+                tmp.unlink()
+                log.info("removed %s, left by a stopped cache writer", tmp)
+                n += 1
+        except OSError:
+            continue
+    return n
+
+
 def cache_key(parts: dict[str, Any]) -> str:
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
@@ -533,8 +576,14 @@ def cached_lifted_set(
     """Load ``<cache_dir>/<label>-<hash(key_parts)>.npz`` or build and save it."""
     parts = {"version": PAIRS_VERSION, "code": code_fingerprint(), **key_parts}
     path = Path(cache_dir) / f"{label}-{cache_key(parts)}.npz"
+    remove_stale_temporaries(path.parent)
     if path.is_file():
-        return LiftedSet.load(path), path
+        try:
+            return LiftedSet.load(path), path
+        except DataFormatError as exc:
+            # a cache is only a shortcut: a damaged one (a stopped writer, a full disk) is rebuilt
+            log.warning("pair cache %s is unreadable (%s); rebuilding it", path, exc)
+            path.unlink(missing_ok=True)
     ls = build()
     ls.info["key"] = parts
     ls.save(path)

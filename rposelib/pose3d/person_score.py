@@ -80,6 +80,8 @@ PLAUSIBLE_RATIO: tuple[float, float] = (0.5, 1.6)
 MIN_LENGTH_SD: float = 0.02
 #: Format tag of the JSON file.
 FORMAT = "rposelib-person-score-v1"
+#: Largest person-score file read (the shipped one is about 2 kB).
+MAX_FILE_BYTES = 1 << 20
 
 _NECK_SHOULDER = [
     i for i, (a, b) in enumerate(LIMBS) if a == NECK and b in (R_SHOULDER, L_SHOULDER)
@@ -320,29 +322,74 @@ class PersonScore:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PersonScore:
-        """Read a score written by :meth:`save`; a damaged file names what is wrong."""
+        """Read a score written by :meth:`save`; a damaged file names what is wrong.
+
+        Raises:
+            CheckpointError: missing, too big (over :data:`MAX_FILE_BYTES`), not JSON,
+                another format, or a value of the wrong type, shape or range (named).
+        """
         path = Path(path)
         try:
+            size = path.stat().st_size
+            if size > MAX_FILE_BYTES:
+                raise CheckpointError(
+                    f"{path}: {size} bytes, more than a person score holds "
+                    f"({MAX_FILE_BYTES} at most); expected the JSON written by PersonScore.save"
+                )
             d = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-            raise CheckpointError(f"{path}: cannot read the person score ({exc})") from exc
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise CheckpointError(
+                f"{path}: cannot read the person score ({type(exc).__name__}: {first}); "
+                "expected the JSON written by PersonScore.save"
+            ) from None
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             found = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise CheckpointError(f"{path}: format {found!r}, expected {FORMAT!r}")
         if d.get("features") != list(FEATURE_NAMES):
             raise CheckpointError(
-                f"{path}: features {d.get('features')!r}, expected {list(FEATURE_NAMES)}"
+                f"{path}: features {str(d.get('features'))[:200]}, expected {list(FEATURE_NAMES)}"
+            )
+        sizes = {
+            "weights": len(FEATURE_NAMES),
+            "mean": len(FEATURE_NAMES),
+            "std": len(FEATURE_NAMES),
+            "lengths": len(LIMBS),
+            "length_sd": len(LIMBS),
+        }
+        arrays = {}
+        for key, n in sizes.items():
+            v = d.get(key)
+            if not (isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)):
+                raise CheckpointError(
+                    f"{path} [{key}]: is {str(v)[:80]!r}, expected a list of {n} numbers"
+                )
+            arrays[key] = np.asarray(v, dtype=np.float64)
+        for key in ("bias", "threshold"):
+            if not _is_number(d.get(key)):
+                raise CheckpointError(
+                    f"{path} [{key}]: is {str(d.get(key))[:80]!r}, expected a number"
+                )
+        prov = d.get("provenance") or {}
+        if not isinstance(prov, dict):
+            raise CheckpointError(
+                f"{path} [provenance]: is a {type(prov).__name__}, expected a dict"
             )
         try:
             return cls(
-                np.asarray(d["weights"], dtype=np.float64),
+                arrays["weights"],
                 float(d["bias"]),
-                np.asarray(d["mean"], dtype=np.float64),
-                np.asarray(d["std"], dtype=np.float64),
-                np.asarray(d["lengths"], dtype=np.float64),
-                np.asarray(d["length_sd"], dtype=np.float64),
+                arrays["mean"],
+                arrays["std"],
+                arrays["lengths"],
+                arrays["length_sd"],
                 float(d["threshold"]),
-                dict(d.get("provenance") or {}),
+                prov,
             )
-        except (KeyError, TypeError, ValueError, ValueRangeError) as exc:
-            raise CheckpointError(f"{path}: bad person score ({exc})") from exc
+        except ValueRangeError as exc:
+            raise CheckpointError(f"{path}: bad person score ({exc})") from None
+
+
+def _is_number(x: Any) -> bool:
+    """A JSON number (int or float, not a bool)."""
+    return isinstance(x, int | float) and not isinstance(x, bool)

@@ -46,9 +46,11 @@ The statistics live in the model's buffers and in the checkpoint's ``stats``.
 from __future__ import annotations
 
 import copy
+import math
+import numbers
 import os
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +67,7 @@ __all__ = [
     "VARIANTS",
     "VARIANT_LABELS",
     "RegressorConfig",
+    "CONFIG_RANGES",
     "PoseRegressor",
     "Standardizer",
     "fit_standardizer",
@@ -97,6 +100,16 @@ VARIANT_LABELS: dict[str, str] = {
 }
 
 
+#: Integer fields of :class:`RegressorConfig` -> (lowest, highest): a width of 4096 with
+#: 8 blocks is 134 M weights (0.5 GB); a damaged config (``width: 10**7``) is refused
+#: before anything is allocated.
+CONFIG_RANGES: dict[str, tuple[int, int]] = {
+    "width": (1, 4096),
+    "num_blocks": (0, 8),
+    "num_joints": (1, 100),
+}
+
+
 @dataclass
 class RegressorConfig:
     """Everything that rebuilds a regressor (stored in the checkpoint).
@@ -119,16 +132,24 @@ class RegressorConfig:
     zero_init: bool = True
 
     def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
+        if not isinstance(self.variant, str) or self.variant not in VARIANTS:
             raise ConfigError(
                 f"unknown regressor variant {self.variant!r}; expected one of {list(VARIANTS)}"
             )
-        if int(self.width) < 1 or int(self.num_blocks) < 0:
-            raise ConfigError(
-                f"width must be >= 1 and num_blocks >= 0, got {self.width}, {self.num_blocks}"
-            )
-        if not 0.0 <= float(self.dropout) < 1.0:
-            raise ConfigError(f"dropout must be in [0, 1), got {self.dropout}")
+        for name, (lo, hi) in CONFIG_RANGES.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+                raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
+        d = self.dropout
+        if (
+            isinstance(d, bool)
+            or not isinstance(d, numbers.Real)
+            or not math.isfinite(float(d))
+            or not 0.0 <= float(d) < 1.0
+        ):
+            raise ConfigError(f"dropout must be a number in [0, 1), got {d!r}")
+        if not isinstance(self.zero_init, bool):
+            raise ConfigError(f"zero_init must be True or False, got {self.zero_init!r}")
 
     @property
     def channels(self) -> int:
@@ -610,18 +631,40 @@ def load_regressor(
 
     ckpt = load_checkpoint(path, kind="regressor", model=variant)
     cfg_d = dict(ckpt["config"] or {})
+    keys = {f.name for f in fields(RegressorConfig)}
+    unknown = sorted(str(k) for k in set(cfg_d) - keys)
+    if unknown:
+        raise CheckpointError(
+            f"{path} [config]: unknown regressor option(s) {unknown}; expected some of "
+            f"{sorted(keys)}"
+        )
     try:
         cfg = RegressorConfig(**cfg_d)
-    except (TypeError, ConfigError) as exc:
-        raise CheckpointError(f"{path}: bad regressor config {cfg_d!r}: {exc}") from exc
+    except ConfigError as exc:
+        raise CheckpointError(f"{path} [config]: bad regressor config: {exc}") from None
+    if cfg.variant != ckpt["model"]:
+        raise CheckpointError(
+            f"{path}: config variant {cfg.variant!r} differs from the checkpoint's model "
+            f"{ckpt['model']!r}"
+        )
     model = PoseRegressor(cfg)
     try:
         model.load_state_dict(ckpt["state_dict"])
     except RuntimeError as exc:
         raise CheckpointError(
             f"{path}: weights do not fit a {cfg.variant} regressor of width {cfg.width}, "
-            f"{cfg.num_blocks} blocks: {str(exc).splitlines()[0]}"
-        ) from exc
+            f"{cfg.num_blocks} blocks: {str(exc).strip().splitlines()[0][:300]}"
+        ) from None
+    for name in ("in_mean", "in_std", "out_mean", "out_std"):
+        buf = getattr(model, name, None)
+        if buf is None:
+            continue
+        ok = bool(torch.isfinite(buf).all()) and (not name.endswith("std") or bool((buf > 0).all()))
+        if not ok:
+            raise CheckpointError(
+                f"{path} [state_dict][{name}]: holds NaN, inf or (for a std) values <= 0; "
+                "expected finite standardisation statistics in metres"
+            )
     model.eval()
     return (model, ckpt) if return_checkpoint else model
 
