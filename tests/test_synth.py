@@ -288,7 +288,11 @@ def test_cli_generate(tmp_path, capsys):
                "--out", str(out), "--shard-size", "2", "--quiet"])  # fmt: skip
     assert rc == 0
     assert "wrote 3 panoptic frames" in capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == ["shard-00000.npz", "shard-00001.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "shard-00000.npz",
+        "shard-00001.npz",
+        "shard-manifest.json",
+    ]
     loaded = load_frames(out)
     ref = generate("panoptic", 3, seed=5)
     assert all(_same(a, b) for a, b in zip(loaded, ref, strict=True))
