@@ -9,6 +9,9 @@ one camera each:
 * a folder or a glob of such files: the same, file by file in natural order;
 * ``ITOP_<view>_<split>_depth_map.h5`` (its labels file beside it), or a folder
   holding one such pair: :class:`rposelib.datasets.itop.ITOPDataset`;
+* UTD-MHAD (Kinect v1): an ``aA_sS_tT_depth.mat`` (with its skeleton file beside
+  it when there is one), a folder of them, or a mapped ``.npz``
+  (:mod:`rposelib.datasets.utd`; the mirrored depth is flipped as the reader does);
 * a CMU Panoptic sequence folder (one Kinect node):
   :class:`rposelib.datasets.panoptic.PanopticKinectSequence`;
 * a RealSense recording ``.db3`` / ``.bag``:
@@ -44,11 +47,22 @@ from pathlib import Path
 
 import numpy as np
 
-from rposelib.camera import PRESETS, Camera
+from rposelib.camera import ITOP_XTION, PRESETS, Camera
 from rposelib.datasets import realsense
 from rposelib.datasets.files import DEPTH_SUFFIXES, load_raw_depth, read_depth_frames
 from rposelib.datasets.itop import ITOPDataset
 from rposelib.datasets.panoptic import PanopticKinectSequence
+from rposelib.datasets.utd import (
+    UTDDataset,
+    find_utd_sequences,
+    flip_depth,
+    is_mapped_npz,
+    is_utd_path,
+    load_mapped_npz,
+    parse_utd_name,
+    read_utd_depth,
+    utd_partner,
+)
 from rposelib.errors import ConfigError, DataFormatError, ValueRangeError
 from rposelib.frames import Frame
 
@@ -57,7 +71,7 @@ __all__ = ["DepthSource", "open_source", "parse_camera", "list_depth_files", "SO
 log = logging.getLogger(__name__)
 
 #: The kinds of input :func:`open_source` recognises.
-SOURCE_KINDS = ("file", "files", "itop", "panoptic", "realsense", "live")
+SOURCE_KINDS = ("file", "files", "itop", "panoptic", "utd", "realsense", "live")
 _RECORDING_SUFFIXES = (".db3", ".bag")
 
 
@@ -309,6 +323,8 @@ def open_source(
             ds.camera,
             itop_frames,
         )
+    if is_utd_path(path) or (suffix == ".npz" and path.is_file() and is_mapped_npz(path)):
+        return _utd_source(path, fps, cap, capped)
     if _is_panoptic(path):
         seq = PanopticKinectSequence(path, nodes=nodes)
         if len(seq.nodes) != 1:
@@ -359,6 +375,53 @@ def open_source(
         "folder or glob of them, an ITOP *_depth_map.h5, a CMU Panoptic sequence folder, or a "
         f"RealSense recording ({', '.join(_RECORDING_SUFFIXES)})"
     )
+
+
+def _utd_source(path: Path, fps: float, cap: Callable, capped: Callable) -> DepthSource:
+    """UTD-MHAD: labelled sequences (depth + skeleton), a depth file alone, or a mapped .npz."""
+    if path.suffix.lower() == ".npz":
+        frames = load_mapped_npz(path)
+        for f in frames:
+            f.meta["frame_id"] = str(f.meta.get("id", ""))
+        return DepthSource(
+            "utd", f"UTD-MHAD mapped frames {path} ({len(frames)})", cap(len(frames)), fps,
+            frames[0].camera, lambda: capped(iter(frames)),
+        )  # fmt: skip
+    if path.is_dir():
+        pairs = list(find_utd_sequences(path).values())
+    else:
+        name = parse_utd_name(path)
+        depth_file = path if name[3] == "depth" else utd_partner(path)
+        try:
+            skel = utd_partner(depth_file)
+        except DataFormatError:  # a depth file alone: frames without labels
+            skel = None
+        if skel is None:
+            raw = read_utd_depth(depth_file)  # (240, 320, T) millimetres, mirrored
+
+            def depth_only() -> Iterator[Frame]:
+                for t in range(raw.shape[2]):
+                    depth = flip_depth(raw[:, :, t]).astype(np.float32) / np.float32(1000.0)
+                    meta = {"source": str(depth_file), "dataset": "utd_mhad", "frame_id": str(t)}
+                    meta["units_decision"] = "UTD-MHAD depth: millimetres"
+                    yield Frame(depth=depth, camera=ITOP_XTION, people=[], meta=meta)
+
+            return DepthSource(
+                "utd", f"UTD-MHAD depth {depth_file.name} ({raw.shape[2]} frames, no skeleton)",
+                cap(raw.shape[2]), fps, ITOP_XTION, lambda: capped(depth_only()),
+            )  # fmt: skip
+        pairs = [(depth_file, skel)]
+    ds = UTDDataset(pairs)
+
+    def utd_frames() -> Iterator[Frame]:
+        for f in capped(iter(ds)):
+            f.meta["frame_id"] = str(f.meta.get("id", ""))
+            yield f
+
+    return DepthSource(
+        "utd", f"UTD-MHAD {len(pairs)} sequence(s) ({len(ds)} frames)", cap(len(ds)), fps,
+        ds.camera, utd_frames,
+    )  # fmt: skip
 
 
 def _count_frames(files: list[Path], key: str) -> int | None:
