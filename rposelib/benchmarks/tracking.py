@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rposelib.config import inference_threads
 from rposelib.datasets.sources import open_source
 from rposelib.errors import ConfigError
 from rposelib.metrics.tracking import TrackingReport, evaluate_tracking
@@ -119,11 +120,11 @@ def track_and_score(runs: Sequence[SequenceRun], config: TrackerConfig) -> Track
     return evaluate_tracking(gp, gi, pp, pi, gt_valid=gv)
 
 
-def run_speed(n_frames: int, seed: int = 3) -> tuple[str, float, dict[str, float], int]:
+def run_speed(n_frames: int, seed: int = 3) -> tuple[str, float, dict[str, float], int, str]:
     """Time ``rpose run`` (every output) on an ITOP-like synthetic sequence stored as a recording.
 
     Returns:
-        (the input kind, frames/s overall, ms per frame per stage, frames).
+        (the input kind, frames/s overall, ms per frame per stage, frames, the CNN backend).
     """
     frames = list(iter_sequence("itop", n_frames, seed))
     pipe = Pipeline.from_pretrained()
@@ -138,7 +139,7 @@ def run_speed(n_frames: int, seed: int = 3) -> tuple[str, float, dict[str, float
         t0 = time.perf_counter()
         summary = run_source(pipe, open_source(path), Path(tmp) / "out", progress=False)
         dt = time.perf_counter() - t0
-    return kind, summary.frames / dt, summary.stage_ms, summary.frames
+    return kind, summary.frames / dt, summary.stage_ms, summary.frames, pipe.detector.backend
 
 
 def run(quick: bool = False, frames: int | None = None, seeds: Sequence[int] | None = None) -> str:
@@ -178,11 +179,12 @@ def run(quick: bool = False, frames: int | None = None, seeds: Sequence[int] | N
                 f"{r.switches_per_100:.2f} | {r.mpjpe_cm:.2f} | {r.jitter_cm:.3f} | "
                 f"{r.gt_jitter_cm:.3f} | {dj} | {dm} |"
             )
-    kind, fps, stage_ms, nf = run_speed(60 if quick else 300)
+    kind, fps, stage_ms, nf, backend = run_speed(60 if quick else 300)
     lines += [
         "",
         f"`rpose run` end to end on a {nf}-frame ITOP-like synthetic sequence ({kind}; every "
-        "output written: JSON Lines, CSV, overlay video, 3D browser), 1 torch thread",
+        f"output written: JSON Lines, CSV, overlay video, 3D browser); CNN backend {backend} "
+        f"({inference_threads()} threads), torch 1 thread",
         "",
         "| frames/s overall | " + " | ".join(f"{k} ms/frame" for k in stage_ms) + " |",
         "|---:|" + "---:|" * len(stage_ms),
