@@ -25,8 +25,10 @@ def test_parser_builds_every_registered_module():
     assert expected | {"bench"} <= set(sub.choices)
 
 
-def test_unknown_benchmark_is_a_clear_error(capsys):
-    assert main(["bench", "no_such_bench"]) == 1
+def test_unknown_benchmark_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "no_such_bench"])
+    assert e.value.code == 2
     assert "unknown benchmark 'no_such_bench'" in capsys.readouterr().err
 
 

@@ -1,7 +1,10 @@
-"""Fuzz the readers with malformed inputs (issue 19, classes 1, 2, 3, 5 and 6).
+"""Fuzz the readers, checkpoints, the pipeline API and the CLI with malformed inputs (issue 19).
 
-Every case must end in a library error naming the file, or in correct data:
-no other exception, no wrong data (values 1000x off), no huge allocation. The
+All seven classes of the issue: every case must end in a library error naming
+the file (and the key or frame where it says so), or in correct data: no other
+exception, no wrong data (values 1000x off), no huge allocation. CLI cases run
+``rposelib.cli.main`` in-process: exit 2 for usage errors and 1 for library
+errors, one error line, no traceback, within 2 s (else they count as late). The
 default size runs in well under a minute; ``RPOSE_FUZZ=big`` multiplies the
 random cases for a manual run. The table (per class and per reader) is printed
 (``pytest -s``) and, with ``RPOSE_FUZZ_TABLE=path``, written to that file.
@@ -22,14 +25,23 @@ import numpy as np
 import pytest
 import torch
 
+from rposelib.benchmarks import lifting_guard
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
-from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.checkpoints import FORMAT, load_checkpoint, save_checkpoint
+from rposelib.config import DATA_DIR, REPO_ROOT
 from rposelib.datasets.files import read_depth_file
 from rposelib.datasets.itop import ITOPDataset
 from rposelib.datasets.panoptic import PanopticKinectSequence
 from rposelib.datasets.shards import ShardDataset, load_frames, write_shards
 from rposelib.datasets.utd import UTDDataset
+from rposelib.pipeline import FrameResult, Pipeline
+from rposelib.pose2d.detector import Detector
+from rposelib.pose2d.models import build_model
+from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.pairs import LiftedSet, cached_lifted_set
+from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.regressor import build_regressor, load_regressor, save_regressor
 from rposelib.testing.layouts import (
     simple_frames,
     write_depth_mat,
@@ -40,7 +52,19 @@ from rposelib.testing.layouts import (
     write_utd_arrays,
     write_utd_sequence,
 )
-from tests.support.fuzz import Case, Table, byte_cases, plausible, run_case, write_variant
+from tests.support.fuzz import (
+    Case,
+    Table,
+    bit_flipped,
+    byte_cases,
+    cli_run,
+    plausible,
+    run_case,
+    truncated,
+    write_variant,
+)
+
+REPO = REPO_ROOT
 
 BIG = os.environ.get("RPOSE_FUZZ", "") == "big"
 REPEATS = 6 if BIG else 1
@@ -432,13 +456,399 @@ def _camera_checkpoint_cases(root: Path, rng) -> list[Case]:
     return cases
 
 
+# -- class 1 and 5: checkpoint configs, the pipeline API -------------------------------------
+def _tiny_detector() -> Detector:
+    m = build_model("mpm", num_stages=1, width=8, stem_channels=8, stage_depth=1, seed=0)
+    return Detector(m)
+
+
+def _detector_cases(root: Path, rng) -> list[Case]:
+    det = _tiny_detector()
+    good = det.config()
+    sd = det.model.state_dict()
+    frame = np.full((240, 320), 2.0, np.float32)
+    cases: list[Case] = []
+
+    def add(cls: int, label: str, cfg, state=sd) -> None:
+        p = root / f"det{len(cases)}.pt"
+        torch.save(
+            {
+                "format": FORMAT,
+                "kind": "pose2d",
+                "model": "mpm",
+                "config": cfg,
+                "state_dict": state,
+                "stats": None,
+                "trained_on": None,
+                "extra": None,
+            },
+            p,
+        )
+        # loading must refuse it; what loads runs one frame (where a bomb would go off)
+        cases.append(Case(cls, "detector checkpoints", label,
+                          lambda p=p: Detector.from_checkpoint(p, backend="eager")(frame), [p],
+                          lambda got: isinstance(got, list) and len(got) == 1))  # fmt: skip
+
+    def model(**kw):
+        return good | {"model": good["model"] | kw}
+
+    add(5, "valid tiny detector", good)
+    for v in (100, 1e6):
+        add(1, f"input_scale {v}", good | {"input_scale": v})
+    for v in (0, 1e-9, "x", float("nan"), True):
+        add(5, f"input_scale {v!r}", good | {"input_scale": v})
+    for key, v, cls in (("width", 10**7, 1), ("stem_channels", 10**6, 1), ("num_stages", 10**4, 1),
+                        ("stage_depth", 10**5, 1), ("num_joints", 10**6, 1), ("width", -1, 5),
+                        ("width", "abc", 5), ("width", 8.5, 5), ("num_stages", 0, 5),
+                        ("num_limbs", True, 5), ("foo", 1, 5), ("arch", "bogus", 5),
+                        ("arch", 7, 5)):  # fmt: skip
+        add(cls, f"model {key}: {v!r}", model(**{key: v}))
+    add(5, "model a list", good | {"model": [1, 2]})
+    add(5, "model without arch", good | {"model": {k: v for k, v in good["model"].items()
+                                                   if k != "arch"}})  # fmt: skip
+    g = good["grouping"]
+    for change in ({"foo": 1}, {"peak_threshold": "x"}, {"peak_threshold": 2.0},
+                   {"nms_size": 10**6}, {"nms_size": 0}, {"paf_samples": 10**8},
+                   {"min_parts": -1}, {"min_sample_fraction": float("nan")},
+                   {"subpixel": "yes"}, {"min_person_score": None}):  # fmt: skip
+        cls = 1 if any(isinstance(v, int) and v > 10**5 for v in change.values()) else 5
+        add(cls, f"grouping {change}", good | {"grouping": g | change})
+    add(5, "grouping a list", good | {"grouping": [1]})
+    add(5, "flip_test 'yes'", good | {"flip_test": "yes"})
+    other = build_model("mpm", num_stages=1, width=16, stem_channels=8, stage_depth=1).state_dict()
+    add(5, "weights of another width", good, other)
+    return cases
+
+
+def _regressor_cases(root: Path, rng) -> list[Case]:
+    m = build_regressor("rpose", width=8, num_blocks=1, seed=0)
+    p0 = save_regressor(root / "ok.pt", m)
+    ck = torch.load(p0, weights_only=True)
+    cases: list[Case] = []
+
+    def add(cls: int, label: str, cfg, state=None) -> None:
+        p = root / f"reg{len(cases)}.pt"
+        torch.save(ck | {"config": cfg, "state_dict": state or ck["state_dict"]}, p)
+        cases.append(Case(cls, "regressor checkpoints", label, lambda p=p: load_regressor(p), [p],
+                          lambda got: isinstance(got, torch.nn.Module)))  # fmt: skip
+
+    good = ck["config"]
+    add(5, "valid tiny regressor", good)
+    for key, v, cls in (("width", 10**7, 1), ("num_blocks", 10**6, 1), ("num_joints", 10**7, 1),
+                        ("width", "abc", 5), ("width", 0, 5), ("width", 2.5, 5),
+                        ("num_joints", -1, 5), ("num_blocks", -1, 5), ("dropout", 2.0, 5),
+                        ("dropout", "x", 5), ("variant", "bogus", 5), ("variant", "creg", 5),
+                        ("zero_init", "no", 5), ("bogus", 1, 5), ("width", 16, 5)):  # fmt: skip
+        add(cls, f"config {key}: {v!r}", good | {key: v})
+    add(5, "config a list", [1, 2])
+    state = dict(ck["state_dict"])
+    state["in_std"] = torch.zeros_like(state["in_std"])
+    add(5, "in_std all zero", good, state)
+    state = dict(ck["state_dict"])
+    state["out_mean"] = torch.full_like(state["out_mean"], float("nan"))
+    add(5, "out_mean NaN", good, state)
+    return cases
+
+
+def _person_score_cases(root: Path, rng) -> list[Case]:
+    src = DATA_DIR / "prior" / "person_score.json"
+    doc = json.loads(src.read_text())
+    cases: list[Case] = []
+
+    def add(cls: int, label: str, text: str) -> None:
+        p = write_variant(root / f"ps{len(cases)}.json", text.encode("latin-1"))
+        cases.append(Case(cls, "person score", label, lambda p=p: PersonScore.load(p), [p],
+                          lambda got: isinstance(got, PersonScore)))  # fmt: skip
+
+    add(5, "valid", src.read_text())
+    for key, v in (("weights", ["a"] * 8), ("weights", [1.0] * 7), ("weights", None),
+                   ("bias", True), ("bias", "0.1"), ("threshold", 2.0), ("threshold", "0.5"),
+                   ("std", [0.0] * 8), ("lengths", [-1.0] * 14), ("provenance", [[1, 2]]),
+                   ("features", ["x"]), ("format", "other")):  # fmt: skip
+        add(5, f"{key} = {v!r}", json.dumps(doc | {key: v}))
+    add(5, "bias NaN", json.dumps(doc | {"bias": float("nan")}))
+    add(2, "truncated", src.read_text()[:100])
+    add(2, "a list", "[1, 2]")
+    add(2, "nested 100000 deep", "[" * 100000 + "]" * 100000)
+    add(2, "a huge integer", '{"bias": ' + "1" * 5000 + "}")
+    add(1, "3 MB of padding", json.dumps(doc | {"provenance": {"pad": "x" * 3_000_000}}))
+    return cases
+
+
+def _pipeline_cases(root: Path, rng) -> list[Case]:
+    f0 = simple_frames(1, ITOP_XTION, seed=6)[0].depth
+    state: dict[str, Pipeline] = {}
+
+    def pipe() -> Pipeline:
+        if "p" not in state:
+            state["p"] = Pipeline.from_pretrained(backend="eager")
+        return state["p"]
+
+    def ok(got) -> bool:
+        return isinstance(got, list) and all(isinstance(r, FrameResult) for r in got)
+
+    def run(frames):
+        return lambda: pipe().run(frames, ITOP_XTION)
+
+    mm = np.rint(f0 * 1000).astype(np.uint16)
+    cases = [
+        Case(5, "pipeline", "run([float32, float32])", run([f0, f0]), check=ok),
+        Case(3, "pipeline", "run([float64 m, uint16 mm])", run([f0.astype(np.float64), mm]),
+             words=["frame 1", "uint16"]),
+        Case(3, "pipeline", "run([uint16 mm, float32 m])", run([mm, f0]), words=["frame 0"]),
+        Case(3, "pipeline", "run([float32 m, float32 mm])", run([f0, f0 * 1000])),
+        Case(3, "pipeline", "run(uint16 mm batch)", run(np.stack([mm, mm]))),
+        Case(5, "pipeline", "run([float32, float64])", run([f0, f0.astype(np.float64)]),
+             words=["frame 1"]),
+        Case(5, "pipeline", "run([(240, 320), (120, 160)])", run([f0, f0[:120, :160]]),
+             words=["frame 1"]),
+        Case(5, "pipeline", "run(NaN frame)", run([np.where(f0 > 0, np.nan, 0).astype("f4")])),
+        Case(5, "pipeline", "run(object array)", run(np.array([[None] * 320] * 240))),
+        Case(5, "pipeline", "run(strings)", run([np.full((240, 320), "a")])),
+    ]  # fmt: skip
+    for label, kw, words in (
+        ("device 'cuda' on a CPU build", {"device": "cuda"}, ["'cuda'"]),
+        ("device 'banana'", {"device": "banana"}, ["'banana'"]),
+        ("device 'cuda:7'", {"device": "cuda:7"}, ["'cuda:7'"]),
+        ("lift_options {'bogus': 1}", {"lift_options": {"bogus": 1}}, ["bogus"]),
+        ("lift_options {'window': True}", {"lift_options": {"window": True}}, ["window"]),
+        ("lift_options window 10**9", {"lift_options": {"window": 10**9, "max_window": 10**9}},
+         ["window"]),
+        ("int8 'maybe'", {"int8": "maybe"}, []),
+        ("variant 'bogus'", {"variant": "bogus"}, ["bogus"]),
+        ("setting 'bogus'", {"setting": "bogus"}, ["bogus"]),
+        ("backend 'bogus'", {"backend": "bogus"}, ["bogus"]),
+        ("detector missing", {"detector": root / "missing.pt"}, ["missing.pt"]),
+    ):  # fmt: skip
+        if "device" in kw and torch.cuda.is_available():
+            continue
+        cases.append(Case(5, "pipeline", f"from_pretrained({label})",
+                          lambda kw=kw: Pipeline.from_pretrained(**({"backend": "eager"} | kw)),
+                          words=words, check=lambda got: False))  # fmt: skip
+    for label, opts, words in (
+        ("{'bogus': 1}", {"bogus": 1}, ["bogus"]),
+        ("{'max_gap': -1}", {"max_gap": -1}, ["max_gap"]),
+        ("{'window_metres': 'x'}", {"window_metres": "x"}, ["window_metres"]),
+        ("{'max_window': 2}", {"max_window": 2}, ["max_window"]),
+        ("[]", [], []),
+    ):
+        cases.append(Case(5, "pipeline", f"LiftOptions.coerce({label})",
+                          lambda o=opts: LiftOptions.coerce(o), words=words,
+                          check=lambda got: False))  # fmt: skip
+    return cases
+
+
+# -- class 6: the pair cache -------------------------------------------------------------------
+def _pair_cache_cases(root: Path, rng) -> list[Case]:
+    n, j = 3, 15
+    ls = LiftedSet(
+        lifted=np.ones((n, j, 3), np.float32), conf=np.ones((n, j), np.float32),
+        detected=np.ones((n, j), bool), recovered=np.zeros((n, j), bool),
+        frame=np.arange(n), match=np.arange(n), gt=np.ones((n, j, 3), np.float32),
+        gt_valid=np.ones((n, j), bool), gt_frame=np.arange(n), n_frames=n, info={},
+    )  # fmt: skip
+    cases: list[Case] = []
+    for label, cut in (("truncated to 0.5", 0.5), ("truncated to 0.999", 0.999),
+                       ("empty", 0.0), ("bit flips", None)):  # fmt: skip
+        cache = root / f"pairs{len(cases)}"
+        _, path = cached_lifted_set(cache, {"k": 1}, lambda: ls)
+        data = path.read_bytes()
+        path.write_bytes(truncated(data, cut) if cut is not None else
+                         bit_flipped(data, rng, 64, lo=len(data) // 3))  # fmt: skip
+        stale = cache / ".pairs-old.tmp.npz"
+        stale.write_bytes(b"half")
+        os.utime(stale, (1, 1))
+
+        def again(cache=cache, stale=stale):
+            got, p = cached_lifted_set(cache, {"k": 1}, lambda: ls)
+            return {"rebuilt": len(LiftedSet.load(p)) == n and len(got) == n,
+                    "stale removed": not stale.exists()}  # fmt: skip
+
+        cases.append(Case(6, "pair cache", f"cache file {label}", again,
+                          check=lambda got: all(got.values())))  # fmt: skip
+    return cases
+
+
+# -- class 7: no pickle on the read path -------------------------------------------------------
+def _pickle_cases(root: Path, rng) -> list[Case]:
+    marker = root / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    cases: list[Case] = []
+    p = root / "guard-kp.npz"
+    p.write_bytes(pickle.dumps({"train": Evil()}))
+    cases.append(Case(7, "benchmarks", "lifting_guard cache holding a pickle",
+                      lambda: (lifting_guard.load_detections(p), marker.exists()),
+                      check=lambda got: list(got) == [None, False]))  # fmt: skip
+    kps = {"train": [[np.zeros((0, 15, 3), np.float32), np.ones((2, 15, 3), np.float32)]],
+           "test": [[np.ones((1, 15, 3), np.float32)]]}  # fmt: skip
+    q = lifting_guard.save_detections(root / "kp.npz", kps)
+
+    def roundtrip():
+        got = lifting_guard.load_detections(q)
+        return all(np.array_equal(a, b) for s in kps for c, d in zip(kps[s], got[s], strict=True)
+                   for a, b in zip(c, d, strict=True))  # fmt: skip
+
+    cases.append(Case(7, "benchmarks", "lifting_guard cache round trip", roundtrip,
+                      check=lambda got: got is True))  # fmt: skip
+    q2 = write_variant(root / "kp_trunc.npz", truncated(q.read_bytes(), 0.5))
+    cases.append(
+        Case(
+            7,
+            "benchmarks",
+            "lifting_guard cache truncated",
+            lambda: lifting_guard.load_detections(q2),
+            check=lambda got: got is None,
+        )
+    )
+
+    def pickle_readers():
+        found = []
+        for f in sorted((REPO / "rposelib").rglob("*.py")) + sorted(
+            (REPO / "benchmarks").rglob("*.py")
+        ):
+            text = f.read_text()
+            if "pickle.load" in text and f.name != "checkpoints.py":
+                found.append(str(f.relative_to(REPO)))
+        return found
+
+    cases.append(Case(7, "benchmarks", "no pickle.load(s) outside checkpoints.py",
+                      pickle_readers, check=lambda got: got == []))  # fmt: skip
+    return cases
+
+
+# -- class 4: the CLI --------------------------------------------------------------------------
+def _cli_cases(root: Path, rng) -> list[Case]:
+    afile = root / "a_file"
+    afile.write_text("x")
+    missing = root / "missing"
+    d = root / "dir"
+    d.mkdir()
+    depth = write_depth_npy(root / "ok.npy", simple_frames(1, ITOP_XTION, seed=7)[0].depth)
+    bad_npy = write_variant(root / "bad.npy", truncated(depth.read_bytes(), 0.5))
+    empty_npy = write_variant(root / "empty.npy", b"")
+    det = _tiny_detector()
+    bomb = save_checkpoint(root / "bomb.pt", "mpm", det.config() | {"input_scale": 100},
+                           det.model.state_dict(), kind="pose2d")  # fmt: skip
+    bad_group = save_checkpoint(root / "group.pt", "mpm",
+                                det.config() | {"grouping": {"foo": 1}},
+                                det.model.state_dict(), kind="pose2d")  # fmt: skip
+    reg = build_regressor("rpose", width=8, num_blocks=1, seed=0)
+    regs = root / "regs"
+    save_checkpoint(regs / "compact-rpose.pt", "rpose", reg.config.to_dict() | {"width": 10**7},
+                    reg.state_dict(), kind="regressor")  # fmt: skip
+    ro = root / "read_only"
+    ro.mkdir()
+    ro.chmod(0o555)
+    out = str(root / "o")
+    usage: list[list[str]] = [
+        ["bogus"],
+        ["bench", "no_such_bench"],
+        ["inspect", str(missing)],
+        ["inspect", str(depth), "--max-frames", "0"],
+        ["inspect", str(depth), "--max-frames", "-1"],
+        ["inspect", str(depth), "--nodes", "a,b"],
+        ["inspect", str(depth), "--units", "km"],
+        ["inspect", str(depth), "--camera", "bogus"],
+        ["evaluate", "--max-frames", "0"],
+        ["evaluate", "--max-frames", "-1"],
+        ["evaluate", "--n-test", "0"],
+        ["evaluate", "--itop", str(missing)],
+        ["evaluate", "--checkpoints", str(afile)],
+        ["evaluate", "--markdown", str(d)],
+        ["evaluate", "--seed", "-1"],
+        ["evaluate", "--cache", str(afile)],
+        ["evaluate", "--detector", str(missing)],
+        ["evaluate", "--setting", ""],
+        ["evaluate", "--preset", "bogus"],
+        ["prior", "--frames", "0"],
+        ["prior", "--frames", "abc"],
+        ["prior", "--preset", "bogus"],
+        ["prior", "--out", ""],
+        ["prior", "--out", str(d)],
+        ["prior", "--out", str(afile / "x.npz")],
+        ["prior", "--seed", str(2**40)],
+        ["publish2d", str(missing), str(root / "p.pt")],
+        ["publish2d", str(bomb), str(d)],
+        ["publish2d", str(bomb), str(root / "p.pt"), "--tune-frames", "-1"],
+        ["publish2d", str(bomb), str(root / "p.pt"), "--presets", "bogus"],
+        ["person-score", "--recall", "0"],
+        ["person-score", "--recall", "1.5"],
+        ["person-score", "--recall", "nan"],
+        ["person-score", "--detector", str(missing)],
+        ["person-score", "--out", str(d)],
+        ["ship-regressors", "--src", str(missing)],
+        ["ship-regressors", "--dst", str(afile)],
+        ["ship-regressors", "--setting", "a/b"],
+        ["reproduce", "--device", "banana"],
+        ["reproduce", "--device", "cuda:7"],
+        ["reproduce", "--frames", "0", "1", "1"],
+        ["reproduce", "--frames", "1", "1"],
+        ["reproduce", "--train2d-minutes", "-1"],
+        ["reproduce", "--max-real-frames", "0"],
+        ["reproduce", "--out", str(afile)],
+        ["reproduce", "--out", "/proc/rpose-out"],
+        ["reproduce", "--itop", str(missing)],
+        ["reproduce", "--panoptic", f"{d},{d},{d}"],
+        ["reproduce", "--real", str(afile)],
+        ["reproduce", "--settings", "bogus"],
+        ["reproduce", "--detector", str(d)],
+        ["notebooks", "--only", "99"],
+        ["notebooks", "--out", str(afile)],
+        ["run", str(missing), "--out", out],
+        ["run", str(root / "nomatch*.npy"), "--out", out],
+        ["run", str(depth), "--out", str(afile)],
+        ["run", str(depth), "--out", ""],
+        ["run", str(depth)],
+        ["run", str(depth), "--out", out, "--fps", "0"],
+        ["run", str(depth), "--out", out, "--frames", "0"],
+        ["run", str(depth), "--out", out, "--frames", "-1"],
+        ["run", str(depth), "--out", out, "--batch-size", "0"],
+        ["run", str(depth), "--out", out, "--beta", "-1"],
+        ["run", str(depth), "--out", out, "--min-cutoff", "0"],
+        ["run", str(depth), "--out", out, "--max-misses", "-1"],
+        ["run", str(depth), "--out", out, "--min-hits", "0"],
+        ["run", str(depth), "--out", out, "--html-frames", "0"],
+        ["run", str(depth), "--out", out, "--node", "0"],
+        ["run", str(depth), "--out", out, "--camera", "bogus"],
+        ["run", str(depth), "--out", out, "--camera", "1e-30,1,160,120,320,240"],
+        ["run", str(depth), "--out", out, "--variant", "bogus"],
+        ["run", str(depth), "--out", out, "--backend", "bogus"],
+        ["run", str(depth), "--out", out, "--detector", str(missing)],
+        ["run", str(depth), "--out", out, "--units", "km"],
+        ["export", "--onnx", str(d)],
+        ["export", "--onnx", str(root / "x.onnx"), "--detector", str(missing)],
+        ["export"],
+    ]
+    if os.geteuid() != 0:  # root writes anywhere: the permission check cannot be seen
+        usage += [["prior", "--out", str(ro / "x.npz")], ["reproduce", "--out", str(ro / "b")]]
+    library: list[list[str]] = [
+        ["inspect", str(bad_npy)],
+        ["inspect", str(empty_npy)],
+        ["export", "--onnx", str(root / "x.onnx"), "--detector", str(bomb)],
+        ["export", "--onnx", str(root / "y.onnx"), "--detector", str(bad_group)],
+        ["publish2d", str(bomb), str(root / "p.pt")],
+        ["run", str(depth), "--out", str(root / "r1"), "--detector", str(bomb), "--quiet"],
+        ["run", str(depth), "--out", str(root / "r2"), "--quiet", "--regressor",
+         str(regs / "compact-rpose.pt")],
+    ]  # fmt: skip
+    cases = [Case(4, f"CLI {a[0]}", " ".join(a[1:])[:120] or "(nothing)", cli_run(a, 2))
+             for a in usage]  # fmt: skip
+    cases += [Case(4, f"CLI {a[0]}", " ".join(a[1:])[:120], cli_run(a, 1)) for a in library]
+    return cases
+
+
 @pytest.fixture(scope="module")
 def table(tmp_path_factory) -> Table:
     root = tmp_path_factory.mktemp("fuzz")
     rng = np.random.default_rng(SEED)
     cases = []
     for make in (_itop_cases, _panoptic_cases, _utd_cases, _file_cases, _shard_prior_cases,
-                 _camera_checkpoint_cases):  # fmt: skip
+                 _camera_checkpoint_cases, _detector_cases, _regressor_cases, _person_score_cases,
+                 _pipeline_cases, _pair_cache_cases, _pickle_cases, _cli_cases):  # fmt: skip
         sub = root / make.__name__.strip("_")
         sub.mkdir()
         cases += make(sub, rng)
@@ -450,7 +860,7 @@ def table(tmp_path_factory) -> Table:
     return t
 
 
-@pytest.mark.parametrize("cls", [1, 2, 3, 5, 6])
+@pytest.mark.parametrize("cls", [1, 2, 3, 4, 5, 6, 7])
 def test_every_case_is_a_clear_error_or_correct_data(table, cls):
     bad = [r for r in table.failures() if r.case.cls == cls]
     assert not bad, "\n".join(
@@ -464,4 +874,12 @@ def test_units_cases_are_refused(table):
     units = [r for r in table.results if r.case.cls == 3]
     assert units and all(r.outcome == "clear" for r in units), [
         (r.case.name, r.outcome, r.detail) for r in units if r.outcome != "clear"
+    ]
+
+
+def test_cli_usage_errors_are_quick(table):
+    """Class 4: every usage error exits 2 within 2 s, before any work."""
+    cli = [r for r in table.results if r.case.cls == 4]
+    assert len(cli) >= 80 and all(r.outcome == "clear" for r in cli), [
+        (r.case.name, r.outcome, r.detail) for r in cli if r.outcome != "clear"
     ]

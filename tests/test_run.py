@@ -232,5 +232,8 @@ def test_cli_run_prints_a_summary_and_errors_in_one_line(tmp_path, itop_frames, 
     assert main(["run", str(p), "--units", "m", "--out", str(tmp_path / "o2"), "--quiet"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("rpose run: error:") and "integer dtype" in err
-    assert main(["run", str(tmp_path / "missing"), "--out", str(tmp_path / "o3")]) == 1
-    assert "no such file or folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # a usage error, caught when parsed
+        main(["run", str(tmp_path / "missing"), "--out", str(tmp_path / "o3")])
+    assert e.value.code == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "o3").exists()

@@ -3,7 +3,9 @@
 One module per sub-command, each with ``register(subparsers)``: it adds its
 parser with ``set_defaults(func=...)``, and ``func(args)`` parses nothing more,
 calls library functions and returns the exit status. A library error
-(:class:`rposelib.errors.RposeError`) is printed as one line, not a traceback.
+(:class:`rposelib.errors.RposeError`) is printed as one line, not a traceback, and
+exits 1; a usage error (an argument that fails its check in :mod:`rposelib.cli.args`)
+exits 2 through argparse before any work starts.
 """
 
 from __future__ import annotations
@@ -71,8 +73,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except RposeError as exc:
-        print(f"rpose {args.command}: error: {exc}", file=sys.stderr)
+        print(f"rpose {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        # the arguments were checked when parsed; this is the file system changing under
+        # the command (a full disk, a folder removed meanwhile): still one line, no traceback
+        where = f" ({exc.filename})" if exc.filename else ""
+        what = exc.strerror or str(exc) or type(exc).__name__
+        print(f"rpose {args.command}: error: {_one_line(what)}{where}", file=sys.stderr)
+        return 1
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line (line breaks of a library message joined with ``; ``)."""
+    return "; ".join(line.strip() for line in text.strip().splitlines() if line.strip())
 
 
 if __name__ == "__main__":  # pragma: no cover

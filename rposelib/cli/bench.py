@@ -8,6 +8,15 @@ import time
 from rposelib.benchmarks import BENCHMARKS, run_benchmark
 
 
+def _benchmark(text: str) -> str:
+    """A benchmark name of :data:`rposelib.benchmarks.BENCHMARKS` (argparse type)."""
+    if text not in BENCHMARKS:
+        raise argparse.ArgumentTypeError(
+            f"unknown benchmark {text!r}; expected some of {list(BENCHMARKS)}"
+        )
+    return text
+
+
 def _cmd(args: argparse.Namespace) -> int:
     names = args.names or list(BENCHMARKS)
     for name in names:
@@ -21,6 +30,11 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose bench``."""
     p = sub.add_parser("bench", help="run the speed/accuracy benchmarks and print their tables")
-    p.add_argument("names", nargs="*", help=f"benchmarks to run (default all: {list(BENCHMARKS)})")
+    p.add_argument(
+        "names",
+        nargs="*",
+        type=_benchmark,
+        help=f"benchmarks to run (default all: {list(BENCHMARKS)})",
+    )
     p.add_argument("--quick", action="store_true", help="smaller workloads")
     p.set_defaults(func=_cmd)

@@ -10,7 +10,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rposelib.cli.train3d import add_data_arguments
+from rposelib.cli.args import (
+    add_data_arguments,
+    existing_dir,
+    name,
+    output_file,
+    positive_int,
+)
 from rposelib.experiments.regressors import evaluate_regressors
 
 
@@ -38,15 +44,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = sub.add_parser("evaluate", help="print the Table 2 analogue (AP@10cm, MPJPE per part)")
     e.add_argument(
         "--checkpoints",
+        type=existing_dir,
         default=None,
         help="folder with <setting>-<variant>.pt [and prior.npz] (default build/regressor if it "
         "has them, else the shipped data/regressor/<preset>_<variant>.pt)",
     )
-    e.add_argument("--setting", default="compact", help="checkpoint prefix (compact, paper)")
-    e.add_argument("--n-test", type=int, default=1000, help="synthetic test frames")
+    e.add_argument(
+        "--setting", type=name, default="compact", help="checkpoint prefix (compact, paper)"
+    )
+    e.add_argument("--n-test", type=positive_int, default=1000, help="synthetic test frames")
     e.add_argument("--tiny", action="store_true", help="the embedded tiny test set instead")
-    e.add_argument("--itop", default=None, help="folder with the ITOP side-view test .h5 files")
-    e.add_argument("--max-frames", type=int, default=None, help="limit ITOP frames")
-    e.add_argument("--markdown", default=None, help="also write the tables to this file")
+    e.add_argument(
+        "--itop",
+        type=existing_dir,
+        default=None,
+        help="folder with the ITOP side-view test .h5 files",
+    )
+    e.add_argument(
+        "--max-frames", type=positive_int, default=None, help="limit ITOP frames (default all)"
+    )
+    e.add_argument(
+        "--markdown", type=output_file, default=None, help="also write the tables to this file"
+    )
     add_data_arguments(e)
     e.set_defaults(func=_cmd)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 
+from rposelib.cli.args import existing_file, output_file
 from rposelib.pose2d.detector import Detector
 
 
@@ -29,8 +30,14 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose export``."""
     p = sub.add_parser("export", help="export the 2D CNN to ONNX")
-    p.add_argument("--onnx", required=True, metavar="OUT.onnx", help="the ONNX file to write")
     p.add_argument(
-        "--detector", default=None, metavar="CKPT", help="2D checkpoint (default: the shipped MPM)"
+        "--onnx", required=True, type=output_file, metavar="OUT.onnx", help="the ONNX file to write"
+    )
+    p.add_argument(
+        "--detector",
+        type=existing_file,
+        default=None,
+        metavar="CKPT",
+        help="2D checkpoint (default: the shipped MPM)",
     )
     p.set_defaults(func=_cmd)

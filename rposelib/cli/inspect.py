@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rposelib.cli.args import existing_path, int_list, positive_int
 from rposelib.datasets.inspect import format_summary, inspect_path
-from rposelib.errors import DataFormatError
 
 
 def register(subparsers: Any) -> None:
@@ -25,7 +25,7 @@ def register(subparsers: Any) -> None:
             "(.db3/.bag) or a synthetic shard folder."
         ),
     )
-    p.add_argument("path", help="file or folder")
+    p.add_argument("path", type=existing_path, help="file or folder")
     p.add_argument(
         "--camera",
         choices=("itop", "panoptic"),
@@ -41,12 +41,13 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--nodes",
+        type=int_list(1, 10),
         default=None,
         help="Panoptic Kinect nodes, e.g. 1,2 (default: every KINECTNODE folder present)",
     )
     p.add_argument(
         "--max-frames",
-        type=int,
+        type=positive_int,
         default=50,
         help="frames read for depth statistics (default 50)",
     )
@@ -54,19 +55,11 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    nodes = None
-    if args.nodes:
-        try:
-            nodes = tuple(int(v) for v in args.nodes.split(","))
-        except ValueError:
-            raise DataFormatError(
-                f"--nodes must be comma-separated integers, got {args.nodes!r}"
-            ) from None
     summary = inspect_path(
         args.path,
         camera=args.camera,
         units=args.units or "auto",
-        nodes=nodes,
+        nodes=args.nodes,
         max_frames=args.max_frames,
     )
     print(format_summary(summary))

@@ -5,8 +5,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rposelib.cli.args import nonempty, output_dir
 from rposelib.config import BUILD_DIR
-from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.notebooks import NOTEBOOK_DIR, execute_notebooks
+
+
+def _prefix(text: str) -> str:
+    """A prefix of at least one notebook's name in ``notebooks/`` (argparse type)."""
+    text = nonempty(text)
+    names = sorted(p.name for p in NOTEBOOK_DIR.glob("*.ipynb"))
+    if not any(n.startswith(text) for n in names):
+        raise argparse.ArgumentTypeError(
+            f"no notebook starts with {text!r}; expected a prefix of {names}"
+        )
+    return text
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -19,7 +31,9 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose notebooks``."""
     p = sub.add_parser("notebooks", help="execute the notebooks into build/notebooks")
-    p.add_argument("--out", default=str(BUILD_DIR / "notebooks"), help="output folder")
+    p.add_argument(
+        "--out", type=output_dir, default=str(BUILD_DIR / "notebooks"), help="output folder"
+    )
     p.add_argument("--smoke", action="store_true", help="run under the smoke switch")
-    p.add_argument("--only", nargs="*", help="notebook name prefixes, e.g. 00 03")
+    p.add_argument("--only", nargs="*", type=_prefix, help="notebook name prefixes, e.g. 00 03")
     p.set_defaults(func=_cmd)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 
+from rposelib.cli.args import existing_file, float_in, output_file, seed
 from rposelib.experiments.person_score import DEFAULT_PATH, fit_person_score
 from rposelib.pose3d.person_score import FEATURE_NAMES
 
@@ -48,10 +49,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--detector",
         nargs="*",
+        type=existing_file,
         default=[],
         help="detector checkpoint(s) whose detections are pooled (default: the shipped one)",
     )
-    p.add_argument("--seed", type=int, default=31, help="seed of the synthetic frames")
-    p.add_argument("--recall", type=float, default=0.98, help="share of the true people to keep")
-    p.add_argument("--out", default=str(DEFAULT_PATH), help="JSON file to write")
+    p.add_argument("--seed", type=seed, default=31, help="seed of the synthetic frames")
+    p.add_argument(
+        "--recall",
+        type=float_in(0.0, 1.0, lo_open=True),
+        default=0.98,
+        help="share of the true people to keep, in (0, 1]",
+    )
+    p.add_argument("--out", type=output_file, default=str(DEFAULT_PATH), help="JSON file to write")
     p.set_defaults(func=_cmd)

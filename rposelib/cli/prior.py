@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 
+from rposelib.cli.args import output_file, positive_int, seed
 from rposelib.experiments.synthetic import fit_synthetic
 from rposelib.pose3d.prior import DEFAULT_PRIOR_PATH
 
@@ -26,8 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose prior``."""
     p = sub.add_parser("prior", help="fit the limb prior on synthetic training poses")
     p.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
-    p.add_argument("--frames", type=int, default=2000, help="synthetic frames to fit on")
-    p.add_argument("--seed", type=int, default=7001)
+    p.add_argument("--frames", type=positive_int, default=2000, help="synthetic frames to fit on")
+    p.add_argument("--seed", type=seed, default=7001)
     p.add_argument("--no-mirror", action="store_true", help="do not add mirrored poses")
-    p.add_argument("--out", default=str(DEFAULT_PRIOR_PATH), help="the .npz to write")
+    p.add_argument(
+        "--out", type=output_file, default=str(DEFAULT_PRIOR_PATH), help="the .npz to write"
+    )
     p.set_defaults(func=_cmd)

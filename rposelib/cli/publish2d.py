@@ -9,7 +9,19 @@ from __future__ import annotations
 
 import argparse
 
+from rposelib.cli.args import existing_file, nonnegative_int, output_file, seed
+from rposelib.errors import RposeError
 from rposelib.experiments.detectors import publish_detector
+from rposelib.synth.scene import get_preset
+
+
+def _preset(text: str) -> str:
+    """A synthetic preset name, ``NAME`` or ``NAME@JOINTS`` (argparse type)."""
+    try:
+        get_preset(text)
+    except RposeError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -30,18 +42,19 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose publish2d``."""
     p = sub.add_parser("publish2d", help="publish a trained 2D CNN (model only, tuned grouping)")
-    p.add_argument("src", help="checkpoint written by rpose train2d")
-    p.add_argument("dst", help="the published copy to write")
+    p.add_argument("src", type=existing_file, help="checkpoint written by rpose train2d")
+    p.add_argument("dst", type=output_file, help="the published copy to write")
     p.add_argument(
         "--tune-frames",
-        type=int,
+        type=nonnegative_int,
         default=0,
         help="fresh synthetic frames per preset (0 = no tuning)",
     )
-    p.add_argument("--tune-seed", type=int, default=99, help="their seed (off the test seeds)")
+    p.add_argument("--tune-seed", type=seed, default=99, help="their seed (off the test seeds)")
     p.add_argument(
         "--presets",
         nargs="+",
+        type=_preset,
         default=["itop", "panoptic"],
         help="synthetic presets of the tuning frames (e.g. itop_v2 panoptic_v2@itop for a "
         "detector of the realistic world)",

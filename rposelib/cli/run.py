@@ -15,15 +15,35 @@ from __future__ import annotations
 
 import argparse
 import logging
-from pathlib import Path
 
-from rposelib.datasets.sources import open_source
+from rposelib.cli.args import (
+    existing_file,
+    existing_path_or_glob,
+    int_in,
+    nonempty,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    positive_float,
+    positive_int,
+)
+from rposelib.datasets.sources import open_source, parse_camera
+from rposelib.errors import RposeError
 from rposelib.pipeline import PIPELINE_VARIANTS, Pipeline
 from rposelib.pose2d.backends import BACKENDS
 from rposelib.pose3d.tracking import OneEuroParams, TrackerConfig
 from rposelib.runner import OUTPUTS, run_source
 
 __all__ = ["register", "run_run"]
+
+
+def _camera(text: str) -> str:
+    """A ``--camera`` value that :func:`~rposelib.datasets.sources.parse_camera` accepts."""
+    try:
+        parse_camera(text)
+    except RposeError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,11 +57,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(.db3/.bag) or a live RealSense camera, and write JSON Lines, CSV, an overlay video "
         "and a 3D HTML browser.",
     )
-    p.add_argument("input", nargs="?", help="depth file, folder, glob (quoted) or recording")
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument(
+        "input",
+        nargs="?",
+        type=existing_path_or_glob,
+        help="depth file, folder, glob (quoted) or recording",
+    )
+    p.add_argument("--out", required=True, type=output_dir, help="output folder")
     p.add_argument("--live", action="store_true", help="stream from a connected RealSense camera")
     p.add_argument(
         "--camera",
+        type=_camera,
         help="intrinsics of plain depth files: itop, panoptic, 'fx,fy,cx,cy' or "
         "'fx,fy,cx,cy,width,height' (pixels); recordings use their own",
     )
@@ -51,12 +77,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help="units of plain depth files (auto: integers are mm, floats below 20 are m)",
     )
-    p.add_argument("--key", default="depth", help="array name inside .npz/.mat files")
     p.add_argument(
-        "--fps", type=float, default=30.0, help="frame rate of inputs without time stamps"
+        "--key", type=nonempty, default="depth", help="array name inside .npz/.mat files"
     )
-    p.add_argument("--frames", type=int, default=None, help="stop after this many frames")
-    p.add_argument("--node", type=int, default=1, help="Panoptic Kinect node (default 1)")
+    p.add_argument(
+        "--fps", type=positive_float, default=30.0, help="frame rate of inputs without time stamps"
+    )
+    p.add_argument(
+        "--frames",
+        type=positive_int,
+        default=None,
+        help="stop after this many frames (default all)",
+    )
+    p.add_argument("--node", type=int_in(1, 10), default=1, help="Panoptic Kinect node (default 1)")
     p.add_argument(
         "--setting",
         choices=("itop", "panoptic"),
@@ -64,10 +97,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="which shipped prior and regressor (default: panoptic for 512x424 frames, else itop)",
     )
     p.add_argument("--variant", choices=PIPELINE_VARIANTS, default="rpose")
-    p.add_argument("--detector", type=Path, default=None, help="2D CNN checkpoint")
-    p.add_argument("--regressor", type=Path, default=None, help="regressor checkpoint")
-    p.add_argument("--prior", type=Path, default=None, help="limb prior file")
-    p.add_argument("--batch-size", type=int, default=1, help="frames per CNN batch (default 1)")
+    p.add_argument("--detector", type=existing_file, default=None, help="2D CNN checkpoint")
+    p.add_argument("--regressor", type=existing_file, default=None, help="regressor checkpoint")
+    p.add_argument("--prior", type=existing_file, default=None, help="limb prior file")
+    p.add_argument(
+        "--batch-size", type=int_in(1, 1024), default=1, help="frames per CNN batch (default 1)"
+    )
     p.add_argument(
         "--backend",
         choices=("auto", *BACKENDS),
@@ -76,24 +111,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-smoothing", action="store_true", help="no One-Euro smoothing of joints")
     p.add_argument(
-        "--min-cutoff", type=float, default=OneEuroParams().min_cutoff_hz, help="One-Euro Hz"
+        "--min-cutoff",
+        type=positive_float,
+        default=OneEuroParams().min_cutoff_hz,
+        help="One-Euro Hz",
     )
-    p.add_argument("--beta", type=float, default=OneEuroParams().beta, help="One-Euro beta")
+    p.add_argument(
+        "--beta", type=nonnegative_float, default=OneEuroParams().beta, help="One-Euro beta"
+    )
     p.add_argument(
         "--min-hits",
-        type=int,
+        type=positive_int,
         default=TrackerConfig().min_hits,
         help="frames before a new track gets its identity",
     )
     p.add_argument(
         "--max-misses",
-        type=int,
+        type=nonnegative_int,
         default=TrackerConfig().max_misses,
         help="frames a track may be unseen before it ends",
     )
     for name in OUTPUTS:
         p.add_argument(f"--no-{name}", action="store_true", help=f"do not write the {name} output")
-    p.add_argument("--html-frames", type=int, default=60, help="most frames in the 3D browser")
+    p.add_argument(
+        "--html-frames", type=positive_int, default=60, help="most frames in the 3D browser"
+    )
     p.add_argument("--overwrite", action="store_true", help="replace outputs already in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_run)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from rposelib.cli.args import existing_dir, name, output_dir
 from rposelib.experiments.regressors import DEFAULT_OUT, ship_regressors
 from rposelib.pose3d.regressor import SHIPPED_DIR
 
@@ -16,8 +17,10 @@ def _cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose ship-regressors``."""
     s = sub.add_parser("ship-regressors", help="copy slim fp16 regressor checkpoints to data/")
-    s.add_argument("--src", default=str(DEFAULT_OUT))
-    s.add_argument("--dst", default=str(SHIPPED_DIR))
-    s.add_argument("--setting", default="compact")
-    s.add_argument("--preset", default="itop", help="name prefix of the shipped files")
+    s.add_argument(
+        "--src", type=existing_dir, default=str(DEFAULT_OUT), help="folder of trained regressors"
+    )
+    s.add_argument("--dst", type=output_dir, default=str(SHIPPED_DIR), help="folder to write")
+    s.add_argument("--setting", type=name, default="compact", help="checkpoint prefix")
+    s.add_argument("--preset", type=name, default="itop", help="name prefix of the shipped files")
     s.set_defaults(func=_cmd)

@@ -11,11 +11,23 @@ outcome is one of:
 * ``escaped``: any other exception, or a library error that does not name the file;
 * ``wrong``: data came back that fails the plausibility checks (e.g. 1000x off);
 * ``bomb``: the case allocated more than :data:`PEAK_LIMIT` bytes (tracemalloc,
-  which numpy reports to).
+  which numpy reports to);
+* ``late``: a CLI usage-error case (:func:`cli_run`) that gave exit status 2 and a
+  one-line message, but only after :data:`CLI_LATE_S` seconds (it did work first).
+
+A CLI case runs ``rposelib.cli.main(argv)`` in-process and returns a
+:class:`CliRun`: it is ``clear`` when the exit status is the expected one (2 for
+usage errors, 1 for library errors), stderr holds no traceback and exactly one
+line with ``error:`` (argparse's usage lines may precede it), and (for usage
+errors) it returned within :data:`CLI_LATE_S`; a 0 status is ``wrong`` and any
+other ``escaped``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import time
 import tracemalloc
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,20 +36,25 @@ from typing import Any
 
 import numpy as np
 
+from rposelib.cli import main
 from rposelib.errors import RposeError
 from rposelib.frames import Frame
 
 #: A case whose peak Python/numpy allocation exceeds this counts as a resource bomb.
 PEAK_LIMIT = 256 << 20
+#: A CLI usage or library error that takes longer than this to come counts as late.
+CLI_LATE_S = 2.0
 #: The classes of issue 19 the harness covers, in table order.
 CLASSES = {
     1: "resource bombs",
     2: "damaged files",
     3: "wrong units",
-    5: "absurd values (cameras, checkpoints)",
+    4: "CLI arguments and output paths",
+    5: "absurd values (cameras, checkpoints, API)",
     6: "half-written output",
+    7: "unsafe formats (pickle)",
 }
-OUTCOMES = ("clear", "ok", "escaped", "wrong", "bomb")
+OUTCOMES = ("clear", "ok", "escaped", "wrong", "bomb", "late")
 
 
 @dataclass
@@ -45,12 +62,13 @@ class Case:
     """One malformed input.
 
     Attributes:
-        cls: the issue-19 class (1, 2, 3, 5 or 6).
+        cls: the issue-19 class (1 to 7).
         where: the reader family for the table (``"ITOP h5"``, ...).
         name: what was done to the input.
         run: returns what the reader gave (frames, arrays or objects), or raises.
         files: the files (any of whose names) the error message must name.
         check: judges returned data; True when it is right (default :func:`plausible`).
+        words: words the error message must hold as well (an unknown key, a frame index).
     """
 
     cls: int
@@ -59,6 +77,53 @@ class Case:
     run: Callable[[], Any]
     files: Sequence[Path] = ()
     check: Callable[[Any], bool] | None = None
+    words: Sequence[str] = ()
+
+
+@dataclass
+class CliRun:
+    """What one in-process ``rpose`` call gave.
+
+    Attributes:
+        code: the exit status (``main``'s return value or ``SystemExit.code``).
+        expected: the status the case expects (2 usage error, 1 library error).
+        err: everything written to stderr.
+        seconds: wall time of the call.
+    """
+
+    code: int
+    expected: int
+    err: str
+    seconds: float
+
+
+def cli_run(argv: Sequence[str], expected: int) -> Callable[[], CliRun]:
+    """A case body: ``rposelib.cli.main(argv)`` with stdout/stderr captured and timed."""
+
+    def run() -> CliRun:
+        out, err = io.StringIO(), io.StringIO()
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(list(argv))
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+        return CliRun(int(code or 0), expected, err.getvalue(), time.perf_counter() - t0)
+
+    return run
+
+
+def _judge_cli(got: CliRun) -> tuple[str, str]:
+    lines = [ln for ln in got.err.strip().splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error:" in ln]
+    detail = f"exit {got.code} in {got.seconds:.2f} s: {(errors or lines or [''])[-1][:300]}"
+    if got.code == 0:
+        return "wrong", "exit 0 (the bad input was accepted); " + detail
+    if "Traceback" in got.err or len(errors) != 1 or got.code != got.expected:
+        return "escaped", f"expected exit {got.expected} with one error line; " + detail
+    if got.expected == 2 and got.seconds > CLI_LATE_S:  # library errors may load models first
+        return "late", detail
+    return "clear", detail
 
 
 @dataclass
@@ -87,7 +152,8 @@ class Table:
         """Two tables: per class and per reader (cases, clear error, correct data, ...)."""
         head = (
             "| {k} | cases | clear library error | correct data returned | other exception "
-            "escaped | wrong data, no error | resource bombs |\n|---|---|---|---|---|---|---|"
+            "escaped | wrong data, no error | resource bombs | CLI late failures |\n"
+            "|---|---|---|---|---|---|---|---|"
         )
         lines = [head.format(k="class")]
         for c, row in sorted(self.rows(lambda r: r.case.cls).items()):
@@ -106,7 +172,7 @@ def _row(label: str, row: dict[str, int]) -> str:
     n = sum(row.values())
     return (
         f"| {label} | {n} | {row['clear']} | {row['ok']} | {row['escaped']} | {row['wrong']} "
-        f"| {row['bomb']} |"
+        f"| {row['bomb']} | {row['late']} |"
     )
 
 
@@ -116,15 +182,19 @@ def run_case(case: Case) -> Result:
     try:
         try:
             got = case.run()
-            if isinstance(got, (list, tuple)) or hasattr(got, "__iter__"):
-                got = list(got) if not isinstance(got, (np.ndarray, dict, str)) else got
             outcome, detail = "ok", ""
+            if isinstance(got, CliRun):
+                outcome, detail = _judge_cli(got)
+                got = None
+            elif isinstance(got, (list, tuple)) or hasattr(got, "__iter__"):
+                got = list(got) if not isinstance(got, (np.ndarray, dict, str)) else got
             check = case.check or plausible
-            if not check(got):
+            if outcome == "ok" and not check(got):
                 outcome, detail = "wrong", f"returned implausible data: {_short(got)}"
         except RposeError as exc:
             msg = str(exc)
             named = not case.files or any(Path(f).name in msg for f in case.files)
+            named = named and all(w in msg for w in case.words)
             outcome = "clear" if named and "\n" not in msg.strip() else "escaped"
             detail = f"{type(exc).__name__}: {msg[:300]}"
         except Exception as exc:  # noqa: BLE001 - the harness counts every other exception
