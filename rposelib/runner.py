@@ -52,7 +52,7 @@ from rposelib.viz.export import export_html
 from rposelib.viz.overlay import overlay_image
 from rposelib.viz.sequence import sequence_figure
 
-__all__ = ["RunSummary", "run_source", "why_no_people", "OUTPUTS"]
+__all__ = ["RunSummary", "run_source", "why_no_people", "default_setting", "OUTPUTS"]
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +62,22 @@ OUTPUTS = ("jsonl", "csv", "video", "html")
 FAR_LIMIT_M = 8.0
 #: Depth (metres) nearer than any of the supported sensors measures.
 NEAR_LIMIT_M = 0.3
+
+
+def default_setting(source: DepthSource) -> str:
+    """Which shipped models suit a source: ``"panoptic"`` for Kinect v2-sized frames
+    (512 px wide or more) or a Panoptic sequence, else ``"itop"``.
+
+    The camera is the source's own, or else the first frame's (plain depth files
+    carry none until read; a live stream's first frame is then not lost: the
+    source opens anew when iterated, except a live one, which just goes on).
+    """
+    cam = source.camera
+    if cam is None and source.kind != "live":
+        first = next(iter(source), None)
+        cam = None if first is None else first.camera
+    wide = cam is not None and cam.width >= 512
+    return "panoptic" if wide or source.kind == "panoptic" else "itop"
 
 
 def why_no_people(depth: np.ndarray, result: FrameResult) -> str:

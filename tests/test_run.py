@@ -237,3 +237,37 @@ def test_cli_run_prints_a_summary_and_errors_in_one_line(tmp_path, itop_frames, 
     assert e.value.code == 2
     assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "o3").exists()
+
+
+def test_utd_mhad_sequences_depth_alone_and_mapped_npz(tmp_path, itop_frames, pipe):
+    from support.real import write_utd_npz  # a tests/ helper
+
+    from rposelib.testing.layouts import write_utd_sequence
+
+    d, s = write_utd_sequence(itop_frames[:3], tmp_path / "utd")
+    source = open_source(d)
+    assert source.kind == "utd" and source.count == 3 and source.camera == ITOP_XTION
+    frames = list(source)
+    # column 0 of the flipped image is always empty (see rposelib.datasets.utd)
+    np.testing.assert_allclose(frames[0].depth[:, 1:], itop_frames[0].depth[:, 1:], atol=6e-4)
+    assert frames[0].meta["frame_id"] == "a1_s1_t1:1" and frames[0].num_people == 1
+    assert open_source(tmp_path / "utd").count == 3  # the folder too
+    s.unlink()  # the depth file alone: the same depth, no labels
+    alone = list(open_source(d))
+    assert len(alone) == 4 and alone[1].num_people == 0  # T = n + 1 depth frames
+    np.testing.assert_array_equal(alone[1].depth, frames[0].depth)
+    npz = write_utd_npz(tmp_path, itop_frames[:2])
+    mapped = open_source(npz)
+    assert mapped.kind == "utd" and mapped.count == 2
+    s = run_source(pipe, mapped, tmp_path / "o", outputs=("jsonl",), progress=False)
+    assert s.frames == 2 and s.people_total >= 1
+
+
+def test_default_setting_follows_the_frames_size(tmp_path, itop_frames):
+    from rposelib.runner import default_setting  # the function the command calls
+
+    np.save(tmp_path / "wide.npy", np.full((424, 512), 2500, np.uint16))
+    np.save(tmp_path / "small.npy", _mm(itop_frames[0].depth))
+    assert default_setting(open_source(tmp_path / "wide.npy")) == "panoptic"
+    assert default_setting(open_source(tmp_path / "small.npy")) == "itop"
+    assert default_setting(open_source(str(tmp_path / "*.npy"))) in ("itop", "panoptic")

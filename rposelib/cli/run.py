@@ -32,7 +32,7 @@ from rposelib.errors import RposeError
 from rposelib.pipeline import PIPELINE_VARIANTS, Pipeline
 from rposelib.pose2d.backends import BACKENDS
 from rposelib.pose3d.tracking import OneEuroParams, TrackerConfig
-from rposelib.runner import OUTPUTS, run_source
+from rposelib.runner import OUTPUTS, default_setting, run_source
 
 __all__ = ["register", "run_run"]
 
@@ -155,10 +155,7 @@ def run_run(args: argparse.Namespace) -> int:
         max_frames=args.frames,
     )
     print(f"rpose run: reading {source.description}")
-    setting = args.setting
-    if setting is None:
-        wide = source.camera is not None and source.camera.width >= 512
-        setting = "panoptic" if wide or source.kind == "panoptic" else "itop"
+    setting = args.setting or default_setting(source)
     pipe = Pipeline.from_pretrained(
         args.variant,
         setting,
