@@ -304,6 +304,9 @@ class Pipeline:
                 one installed.
         """
         dev = torch_device(device)  # a clear ConfigError before any file is read
+        given_opts = None if lift_options is None else LiftOptions.coerce(lift_options)
+        if not (isinstance(int8, bool) or int8 == "auto"):
+            raise ConfigError(f"int8 must be True, False or 'auto', got {int8!r}")
         paths = default_paths(setting, variant)
         det_path = Path(detector or paths["detector"])
         det = Detector.from_checkpoint(det_path, backend=backend, device=dev)
@@ -330,8 +333,8 @@ class Pipeline:
                 raise ConfigError(f"int8 must be True, False or 'auto', got {int8!r}")
             if use_int8:
                 reg = fast_regressor(reg, int8=True)
-        if lift_options is not None:
-            opts = LiftOptions.coerce(lift_options)
+        if given_opts is not None:
+            opts = given_opts
         return cls(det, pri, reg, variant, lift_options=opts, person_score=score)
 
     def _score_people(self, lp: LiftedPeople, keypoints: np.ndarray) -> LiftedPeople:
