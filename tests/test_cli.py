@@ -47,14 +47,11 @@ def test_training_on_a_missing_device_is_a_clear_error(tmp_path, capsys, command
     argv = [command, "--device", device, "--out", str(tmp_path / "out")]
     if command == "train2d":
         argv += ["--synth", "itop:2"]
-    try:
-        code = main(argv)
-    except ConfigError as exc:  # main may let a ConfigError through
-        msg = str(exc)
-    else:
-        assert code != 0
-        msg = capsys.readouterr().err
-    assert repr(device) in msg
+    with pytest.raises(SystemExit) as e:  # --device is checked when parsed: a usage error
+        main(argv)
+    assert e.value.code == 2
+    msg = capsys.readouterr().err
+    assert repr(device) in msg and len([ln for ln in msg.splitlines() if "error:" in ln]) == 1
     assert not (tmp_path / "out").exists()  # nothing made before the check
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,7 +11,7 @@ from hypothesis import strategies as st
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
-from rposelib.errors import ConfigError, ValueRangeError
+from rposelib.errors import ConfigError, DataFormatError, ValueRangeError
 from rposelib.synth import compute_visibility, generate, iter_frames, make_frame
 from rposelib.synth.body import (  # noqa: E402
     MEAN_STATURE,
@@ -300,9 +302,9 @@ def test_cli_generate(tmp_path, capsys):
     assert (
         main(["generate", "--preset", "itop", "--frames", "1", "--out", str(out), "--quiet"]) == 1
     )
-    assert (
-        main(["generate", "--preset", "itop", "--frames", "0", "--out", str(tmp_path / "x")]) == 1
-    )
+    with pytest.raises(SystemExit) as e:  # checked when parsed: a usage error, nothing made
+        main(["generate", "--preset", "itop", "--frames", "0", "--out", str(tmp_path / "x")])
+    assert e.value.code == 2 and not (tmp_path / "x").exists()
 
 
 # -- statistics helpers ----------------------------------------------------------------------------
@@ -381,3 +383,102 @@ def test_people_override_places_a_crowd_and_is_checked():
     for bad in ((0, 2), (3, 2), (1, 99), "x"):
         with pytest.raises(ValueRangeError, match="people"):
             generate("panoptic", 1, seed=5, people=bad)
+
+
+# -- rpose generate --resume -----------------------------------------------------------------------
+def _gen_argv(out, *extra: str) -> list[str]:
+    return ["generate", "--preset", "itop", "--frames", "5", "--seed", "9", "--shard-size", "2",
+            "--out", str(out), "--quiet", *extra]  # fmt: skip
+
+
+def _files(folder) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def _stop_after_first_shard(out) -> None:
+    """Rewind a finished set to where a writer stopped after shard 1 of 3 stands: the manifest
+    as it was then, shard 2 renamed into place but not listed, a leftover temporary file."""
+    mpath = out / "shard-manifest.json"
+    doc = json.loads(mpath.read_text())
+    doc["complete"] = False
+    doc["shards"] = doc["shards"][:1]
+    del doc["frames"]
+    mpath.write_text(json.dumps(doc, indent=1, sort_keys=True), encoding="utf-8")
+    (out / "shard-00002.npz").unlink()
+    (out / "shard-00002.npz.tmp").write_bytes(b"half")
+
+
+def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeypatch, capsys):
+    from rposelib.cli import generate as gen_cli
+    from rposelib.cli import main
+    from rposelib.datasets.shards import list_shards, shard_progress
+
+    ref = tmp_path / "ref"
+    assert main(_gen_argv(ref)) == 0
+    want = _files(ref)
+    assert len(want) == 4  # 3 shards and the manifest
+
+    # a run stopped (Ctrl-C) while rendering frame 4: shard 1 of 3 written
+    real = gen_cli.iter_frames
+
+    def stopping(*a, **kw):
+        for k, f in enumerate(real(*a, **kw)):
+            if k == 3:
+                raise KeyboardInterrupt
+            yield f
+
+    out = tmp_path / "stopped"
+    monkeypatch.setattr(gen_cli, "iter_frames", stopping)
+    with pytest.raises(KeyboardInterrupt):
+        main(_gen_argv(out))
+    monkeypatch.setattr(gen_cli, "iter_frames", real)
+    prog = shard_progress(out)
+    assert not prog.complete and prog.frames_done == 2 and len(prog.shards) == 1
+    with pytest.raises(DataFormatError, match="incomplete"):
+        list_shards(out)  # a stopped set is not taken for a whole one
+    capsys.readouterr()
+
+    rendered = []
+
+    def counting(*a, **kw):
+        rendered.append(kw.get("start", 0))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(gen_cli, "iter_frames", counting)
+    assert main(_gen_argv(out, "--resume")) == 0
+    assert rendered == [2]  # only frames 2..4 were made again
+    assert "wrote 3 itop frames after the 2 already written" in capsys.readouterr().out
+    assert _files(out) == want
+
+    # resuming a complete set changes nothing and says so
+    assert main(_gen_argv(out, "--resume")) == 0
+    assert "already complete: 5 frames in 3 shard(s)" in capsys.readouterr().out
+    assert _files(out) == want and rendered == [2]
+
+    # other arguments than the stopped run's: refused, nothing written
+    _stop_after_first_shard(out)
+    assert main(_gen_argv(out, "--resume", "--compression", "3")) == 1
+    assert "cannot resume" in capsys.readouterr().err
+    # the same arguments with two workers: the rest rendered in parallel, the same bytes
+    monkeypatch.setattr(gen_cli, "iter_frames", real)
+    assert main(_gen_argv(out, "--resume", "--workers", "2")) == 0
+    assert _files(out) == want
+
+
+def test_generate_resume_of_a_sequence_drops_the_frames_written(tmp_path, capsys):
+    from rposelib.cli import main
+
+    ref, out = tmp_path / "ref", tmp_path / "out"
+    for folder in (ref, out):
+        assert main(_gen_argv(folder, "--sequence")) == 0
+    want = _files(ref)
+    _stop_after_first_shard(out)
+    assert _files(out) != want
+    capsys.readouterr()
+    assert main(_gen_argv(out, "--sequence", "--resume")) == 0
+    assert "sequence frames after the 2 already written" in capsys.readouterr().out
+    assert _files(out) == want
+    # --resume on an empty folder is a plain first run
+    fresh = tmp_path / "fresh"
+    assert main(_gen_argv(fresh, "--sequence", "--resume")) == 0
+    assert _files(fresh) == want

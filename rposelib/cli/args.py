@@ -26,6 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rposelib.config import BUILD_DIR, torch_device
+from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS
 from rposelib.errors import RposeError
 from rposelib.synth.scene import PRESETS
 
@@ -48,6 +49,8 @@ __all__ = [
     "existing_path_or_glob",
     "output_file",
     "output_dir",
+    "frame_spec",
+    "synth_spec",
     "add_data_arguments",
 ]
 
@@ -191,6 +194,50 @@ def existing_path_or_glob(text: str) -> str:
             raise argparse.ArgumentTypeError(f"the pattern {text!r} matches nothing")
         return text
     return str(existing_path(text))
+
+
+def frame_spec(text: str) -> str:
+    """A frame source of :func:`rposelib.datasets.shards.frames_from_spec`: an existing path
+    or a tiny set's name, with optional filters ``#subjects=1,2&frames=N``; returned as given."""
+    text = nonempty(text)
+    base, sep, rest = text.partition("#")
+    if sep:
+        for item in rest.split("&"):
+            key, eq, value = item.partition("=")
+            if not eq or key not in SPEC_FILTERS:
+                raise argparse.ArgumentTypeError(
+                    f"{text!r}: bad filter {item!r}; expected #subjects=1,2 and/or #frames=N "
+                    "(joined with &)"
+                )
+            try:
+                int_list(1)(value) if key == "subjects" else positive_int(value)
+            except argparse.ArgumentTypeError as exc:
+                raise argparse.ArgumentTypeError(f"{text!r}: {key}= {exc}") from None
+    if not Path(base).exists() and base not in TINY_DATASETS:
+        raise argparse.ArgumentTypeError(
+            f"{base!r} does not exist and is not one of the tiny sets {list(TINY_DATASETS)}"
+        )
+    return text
+
+
+def synth_spec(text: str) -> str:
+    """Synthetic frames made on the fly, ``PRESET:N[,PRESET:N...]`` (e.g. ``itop:4000``);
+    returned as given."""
+    parts = [part.strip() for part in nonempty(text).split(",") if part.strip()]
+    for part in parts:
+        preset, colon, n = part.partition(":")
+        if not colon or preset.strip() not in PRESETS:
+            raise argparse.ArgumentTypeError(
+                f"bad item {part!r}; expected PRESET:N with a preset of {sorted(PRESETS)}, "
+                "e.g. itop:2000"
+            )
+        try:
+            positive_int(n)
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"bad item {part!r}: N {exc}") from None
+    if not parts:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected e.g. itop:2000,panoptic:1000")
+    return text
 
 
 # -- output paths ----------------------------------------------------------------------------

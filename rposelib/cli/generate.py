@@ -15,22 +15,30 @@ only on ``(preset, seed, i)`` (:func:`rposelib.synth.generate.make_frame`) and t
 frames reach the shard writer in index order, so the shards hold the same bytes
 as with one worker. A ``--sequence`` is simulated frame after frame and is always
 made by one process (``--workers`` is then ignored, with a note).
+
+``--resume`` continues a stopped run (same arguments): the shards its manifest
+lists are kept and only the frames after them are rendered (a ``--sequence`` is
+simulated from its start, and the frames already written are dropped), so the
+folder ends up byte-identical to an uninterrupted run; a complete set is left
+as it is.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from rposelib.datasets.shards import write_shards
+from rposelib.cli.args import float_in, int_in, output_dir, positive_int
+from rposelib.cli.args import seed as seed_arg
+from rposelib.datasets.shards import shard_progress, write_shards
 from rposelib.errors import ValueRangeError
 from rposelib.frames import Frame
 from rposelib.synth.generate import check_generate_args, iter_frames, make_frame
@@ -55,9 +63,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="scene preset: itop, panoptic (the first world, what the shipped models were "
         "trained on) or itop_v2, panoptic_v2 (the realistic world)",
     )
-    p.add_argument("--frames", required=True, type=int, help="number of frames (>= 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--out", required=True, type=Path, help="output folder for the shards")
+    p.add_argument("--frames", required=True, type=positive_int, help="number of frames (>= 1)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, type=output_dir, help="output folder for the shards")
     p.add_argument(
         "--sequence",
         action="store_true",
@@ -66,22 +74,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--fps",
-        type=float,
+        type=float_in(),
         default=None,
-        help="frames per second of a --sequence (default: the sensor's, 30)",
+        help="frames per second of a --sequence (> 0; default: the sensor's, 30)",
     )
-    p.add_argument("--shard-size", type=int, default=100, help="frames per shard (default 100)")
+    p.add_argument(
+        "--shard-size", type=positive_int, default=100, help="frames per shard (default 100)"
+    )
     p.add_argument(
         "--workers",
-        type=int,
+        type=int_in(0, 1024),
         default=1,
         help="processes rendering frames (default 1; 0 = one per CPU core); the shards "
         "are the same whatever the number",
     )
     p.add_argument(
-        "--compression", type=int, default=1, help="LZMA preset 0-9 of the depth (default 1)"
+        "--compression",
+        type=int_in(0, 9),
+        default=1,
+        help="LZMA preset 0-9 of the depth (default 1)",
     )
-    p.add_argument("--overwrite", action="store_true", help="replace shards already in --out")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--overwrite", action="store_true", help="replace shards already in --out")
+    again.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a stopped run with the same arguments: keep the shards it finished "
+        "and render only the rest (nothing to do when the set is complete)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_generate)
 
@@ -98,17 +118,24 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
-def parallel_frames(preset: str, n_frames: int, seed: int, workers: int) -> Iterator[Frame]:
-    """Frames ``0 .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
+def parallel_frames(
+    preset: str, n_frames: int, seed: int, workers: int, start: int = 0
+) -> Iterator[Frame]:
+    """Frames ``start .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
 
     The same frames, in the same order, as :func:`rposelib.synth.generate.iter_frames`;
     at most a few frames per worker are in flight, so memory stays small.
     """
     check_generate_args(preset, n_frames, seed)
-    if workers <= 1:
-        yield from iter_frames(preset, n_frames, seed)
+    start = int(start)
+    if not 0 <= start <= int(n_frames):
+        raise ValueRangeError(f"start must be in [0, {n_frames}], got {start}")
+    if start == int(n_frames):
         return
-    jobs = ((preset, int(seed), i) for i in range(int(n_frames)))
+    if workers <= 1:
+        yield from iter_frames(preset, int(n_frames) - start, seed, start=start)
+        return
+    jobs = ((preset, int(seed), i) for i in range(start, int(n_frames)))
     with _context().Pool(workers) as pool:
         yield from pool.imap(_render, jobs, chunksize=1)
 
@@ -141,6 +168,20 @@ def run_generate(args: argparse.Namespace) -> int:
     }
     if sequence:
         meta.update(sequence=True, fps=fps)
+    resume = bool(getattr(args, "resume", False))
+    start = 0
+    if resume:
+        prog = shard_progress(args.out)
+        if prog.exists and prog.complete:
+            # the same checks as a resumed write (shard size, meta), then nothing to do
+            paths = write_shards(iter(()), args.out, args.shard_size, meta, resume=True)
+            print(
+                f"{args.out} is already complete: {prog.frames_done} frames in {len(paths)} "
+                "shard(s); nothing to do"
+            )
+            return 0
+        start = min(prog.frames_done, int(args.frames))
+    if sequence:
         if workers > 1:
             print(
                 f"note: a --sequence is simulated frame after frame; made by 1 process, not "
@@ -148,10 +189,12 @@ def run_generate(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         frames = iter_sequence(args.preset, args.frames, args.seed, fps=fps)
+        if start:
+            frames = itertools.islice(frames, start, None)  # simulated from its start
     else:
-        frames = parallel_frames(args.preset, args.frames, args.seed, workers)
-    bar = tqdm(frames, total=args.frames, desc=f"generate {args.preset}", unit="frame",
-               disable=args.quiet)  # fmt: skip
+        frames = parallel_frames(args.preset, args.frames, args.seed, workers, start=start)
+    bar = tqdm(frames, total=args.frames, initial=start, desc=f"generate {args.preset}",
+               unit="frame", disable=args.quiet)  # fmt: skip
     people = []
     visible = []
 
@@ -169,13 +212,15 @@ def run_generate(args: argparse.Namespace) -> int:
         meta,
         overwrite=args.overwrite,
         compression=args.compression,
+        resume=resume,
     )
     dt = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in paths)
+    seen = f"{100 * np.mean(visible):.1f}% joints visible" if visible else "no new frames"
+    kept = f" after the {start} already written (resumed)" if start else ""
     print(
-        f"wrote {len(people)} {args.preset} {'sequence ' if sequence else ''}frames "
-        f"({sum(people)} people, "
-        f"{100 * np.mean(visible):.1f}% joints visible) to {len(paths)} shard(s) in {args.out}, "
+        f"wrote {len(people)} {args.preset} {'sequence ' if sequence else ''}frames{kept} "
+        f"({sum(people)} people, {seen}) to {len(paths)} shard(s) in {args.out}, "
         f"{size / 1e6:.2f} MB, {dt:.1f} s"
     )
     return 0

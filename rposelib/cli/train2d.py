@@ -19,11 +19,30 @@ import argparse
 import sys
 from typing import Any
 
+from rposelib.cli.args import (
+    device,
+    existing_file,
+    float_in,
+    frame_spec,
+    int_in,
+    output_file,
+    positive_float,
+    positive_int,
+    seed,
+    synth_spec,
+)
 from rposelib.experiments.detectors import train_detector
 from rposelib.pose2d.augment import AugmentParams
+from rposelib.pose2d.detector import INPUT_SCALE_RANGE
 from rposelib.pose2d.train import TrainConfig
 
 __all__ = ["register"]
+
+
+#: Largest training canvas side, pixels (a 640x480 frame at the largest input scale fits).
+MAX_CANVAS = 4096
+#: Most canvases per step (what the detector takes in one batch).
+MAX_BATCH = 1024
 
 
 def _canvas(text: str) -> tuple[int, int]:
@@ -35,6 +54,10 @@ def _canvas(text: str) -> tuple[int, int]:
         ) from None
     if h < 8 or w < 8:
         raise argparse.ArgumentTypeError(f"canvas must be at least 8x8, got {text!r}")
+    if h > MAX_CANVAS or w > MAX_CANVAS:
+        raise argparse.ArgumentTypeError(
+            f"canvas must be at most {MAX_CANVAS}x{MAX_CANVAS}, got {text!r}"
+        )
     return h, w
 
 
@@ -82,30 +105,48 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--arch", choices=("mpm", "rpm", "hg"), default="mpm")
-    p.add_argument("--data", nargs="*", default=[], help="shard folders or tiny-set names")
+    p.add_argument(
+        "--data", nargs="*", type=frame_spec, default=[], help="shard folders or tiny-set names"
+    )
     p.add_argument(
         "--synth",
+        type=synth_spec,
         default=None,
         help="synthetic training frames generated on the fly, e.g. itop:4000,panoptic:4000",
     )
-    p.add_argument("--val", nargs="*", default=[], help="validation shard folders / tiny sets")
     p.add_argument(
-        "--val-synth", default=None, help="synthetic validation frames, e.g. itop:100,panoptic:100"
+        "--val", nargs="*", type=frame_spec, default=[], help="validation shard folders / tiny sets"
     )
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--batch-size", type=int, default=16)
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--init", default=None, help="checkpoint to fine-tune from")
-    p.add_argument("--out", required=True, help="model checkpoint to write (every epoch)")
+    p.add_argument(
+        "--val-synth",
+        type=synth_spec,
+        default=None,
+        help="synthetic validation frames, e.g. itop:100,panoptic:100",
+    )
+    p.add_argument("--epochs", type=positive_int, default=10)
+    p.add_argument(
+        "--batch-size", type=int_in(1, MAX_BATCH), default=16, help="canvases per step (per rank)"
+    )
+    p.add_argument("--lr", type=positive_float, default=1e-3, help="Adam learning rate (> 0)")
+    p.add_argument("--init", type=existing_file, default=None, help="checkpoint to fine-tune from")
+    p.add_argument(
+        "--out", type=output_file, required=True, help="model checkpoint to write (every epoch)"
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT's state file")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--device", default="cpu", help="torch device to train on (cpu, cuda, mps)")
-    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
-    p.add_argument("--steps-per-epoch", type=int, default=None)
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--threads", type=int_in(1, 1024), default=2, help="torch CPU threads")
+    p.add_argument(
+        "--device", type=device, default="cpu", help="torch device to train on (cpu, cuda, mps)"
+    )
+    p.add_argument(
+        "--max-minutes", type=positive_float, default=None, help="wall-clock budget (> 0)"
+    )
+    p.add_argument(
+        "--steps-per-epoch", type=positive_int, default=None, help="cap on the steps of an epoch"
+    )
     p.add_argument(
         "--input-scale",
-        type=float,
+        type=float_in(*INPUT_SCALE_RANGE),
         default=TrainConfig.input_scale,
         help="depth resized by this factor before the CNN (default %(default)s)",
     )
@@ -113,20 +154,29 @@ def register(subparsers: Any) -> None:
     p.add_argument("--label", choices=("self", "visible", "valid"), default="self")
     p.add_argument("--no-augment", action="store_true")
     p.add_argument(
-        "--pos-weight", type=float, default=1.0, help="loss weight of the people's pixels"
+        "--pos-weight",
+        type=positive_float,
+        default=1.0,
+        help="loss weight of the people's pixels (> 0; 1 = plain MSE)",
     )
     p.add_argument(
-        "--stop-after", type=int, default=None, help="end this run after epoch N (resumable)"
+        "--stop-after",
+        type=positive_int,
+        default=None,
+        help="end this run after epoch N (resumable)",
     )
     p.add_argument(
         "--ema",
-        type=float,
+        type=float_in(0.0, 1.0, hi_open=True),
         default=0.0,
         help="decay of a moving average of the weights, e.g. 0.999 (0 = off); "
         "the model file then holds the average",
     )
     p.add_argument(
-        "--cache", default=None, help="npz of the prepared --synth frames (made if missing)"
+        "--cache",
+        type=output_file,
+        default=None,
+        help="npz of the prepared --synth frames (made if missing)",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd)

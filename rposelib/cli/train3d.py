@@ -21,19 +21,30 @@ finetune_regressors`): ``--init`` names the regressors to start from, ``--data``
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from rposelib.config import BUILD_DIR
+from rposelib.cli.args import (
+    add_data_arguments,
+    device,
+    existing_dir,
+    float_in,
+    frame_spec,
+    int_in,
+    nonnegative_int,
+    output_dir,
+    positive_float,
+    positive_int,
+)
 from rposelib.errors import ConfigError
 from rposelib.experiments.regressors import (
     DEFAULT_OUT,
     finetune_regressors,
     train_synthetic_regressors,
 )
-from rposelib.pose3d.lifting import LiftOptions
-from rposelib.pose3d.regressor import VARIANTS
-from rposelib.synth.scene import PRESETS
+from rposelib.pose3d.lifting import MAX_LIFT_METRES, LiftOptions
+from rposelib.pose3d.regressor import CONFIG_RANGES, VARIANTS
 
-__all__ = ["register", "add_data_arguments", "max_gap_arg"]
+__all__ = ["register", "max_gap_arg"]
 
 
 def max_gap_arg(text: str) -> LiftOptions:
@@ -46,31 +57,12 @@ def max_gap_arg(text: str) -> LiftOptions:
         raise argparse.ArgumentTypeError(
             f"--max-gap takes metres > 0 or 'off', got {text!r}"
         ) from None
-    if not value > 0:
+    if not 0 < value <= MAX_LIFT_METRES:
         raise argparse.ArgumentTypeError(
-            f"--max-gap must be > 0 metres, got {text!r}; pass --max-gap off for plain lifting"
+            f"--max-gap must be > 0 and <= {MAX_LIFT_METRES:g} metres, got {text!r}; pass "
+            "--max-gap off for plain lifting"
         )
     return LiftOptions(max_gap=value)
-
-
-def add_data_arguments(p: argparse.ArgumentParser) -> None:
-    """Options of the 2D source, preset, seed and pair cache (train3d and evaluate)."""
-    p.add_argument(
-        "--keypoints",
-        choices=("auto", "detector", "gt"),
-        default="auto",
-        help="2D source: pretrained detector, noisy ground truth, or auto (detector "
-        "if data/pose2d/mpm*.pt exists)",
-    )
-    p.add_argument("--detector", default=None, help="2D detector checkpoint")
-    p.add_argument(
-        "--preset",
-        default="itop",
-        choices=sorted(PRESETS),
-        help="synthetic preset of the frames (itop_v2 / panoptic_v2: the realistic world)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of data and training")
-    p.add_argument("--cache", default=str(BUILD_DIR / "pairs"), help="pair cache folder")
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -88,7 +80,7 @@ def _cmd(args: argparse.Namespace) -> int:
             batch_size=args.batch_size or 64,
             mirror=True if args.mirror is None else args.mirror,
             seed=args.seed,
-            out=args.out if args.out != str(DEFAULT_OUT) else DEFAULT_OUT / "finetuned",
+            out=args.out if Path(args.out) != Path(DEFAULT_OUT) else DEFAULT_OUT / "finetuned",
             threads=args.threads,
             device=args.device,
         )
@@ -141,6 +133,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--variant",
         nargs="+",
         default=["all"],
+        choices=[*VARIANTS, "all"],
+        metavar="VARIANT",
         help=f"variants to train: {', '.join(VARIANTS)} or all (default)",
     )
     p.add_argument(
@@ -148,18 +142,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the paper's setting: width 2048, 200 epochs, lr halved every 20",
     )
-    p.add_argument("--width", type=int, default=None)
-    p.add_argument("--blocks", type=int, default=None)
-    p.add_argument("--epochs", type=int, default=None)
-    p.add_argument("--lr", type=float, default=None)
-    p.add_argument("--lr-halve-every", type=int, default=None)
-    p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--dropout", type=float, default=None)
+    p.add_argument("--width", type=int_in(*CONFIG_RANGES["width"]), default=None)
+    p.add_argument("--blocks", type=int_in(*CONFIG_RANGES["num_blocks"]), default=None)
+    p.add_argument("--epochs", type=positive_int, default=None)
+    p.add_argument("--lr", type=positive_float, default=None, help="Adam learning rate (> 0)")
+    p.add_argument("--lr-halve-every", type=positive_int, default=None)
+    p.add_argument("--batch-size", type=int_in(2, 1 << 20), default=None)
+    p.add_argument("--dropout", type=float_in(0.0, 1.0, hi_open=True), default=None)
     p.add_argument(
         "--loss-beta",
-        type=float,
+        type=positive_float,
         default=None,
-        help="smooth-L1 switch point, standardised units (default 0.05)",
+        help="smooth-L1 switch point, standardised units (> 0, default 0.05)",
     )
     p.add_argument(
         "--mirror",
@@ -176,14 +170,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="lifting guard: depth readings farther than this from the person's median depth "
         f"count as holes (default {LiftOptions().max_gap}; off = the paper's plain lifting)",
     )
-    p.add_argument("--n-train", type=int, default=None, help="training frames (default 8000)")
-    p.add_argument("--n-val", type=int, default=500)
-    p.add_argument("--n-test", type=int, default=1000)
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="checkpoint folder")
+    p.add_argument(
+        "--n-train", type=positive_int, default=None, help="training frames (default 8000)"
+    )
+    p.add_argument("--n-val", type=positive_int, default=500, help="validation frames")
+    p.add_argument("--n-test", type=positive_int, default=1000, help="test frames")
+    p.add_argument("--out", type=output_dir, default=str(DEFAULT_OUT), help="checkpoint folder")
     p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
     p.add_argument("--smoke", action="store_true", help="tiny data and epochs")
     p.add_argument(
         "--init",
+        type=existing_dir,
         default=None,
         metavar="DIR",
         help="fine-tune the regressors of DIR (compact-<variant>.pt or <setting>_<variant>.pt) "
@@ -192,21 +189,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--data",
         nargs="*",
+        type=frame_spec,
         default=[],
         help="with --init: frames to fine-tune on (shard folders, tiny sets, UTD-MHAD files, "
         "mapped .npz; filters #subjects=1,2&frames=N)",
     )
-    p.add_argument("--val", nargs="*", default=[], help="with --init: validation frames")
+    p.add_argument(
+        "--val", nargs="*", type=frame_spec, default=[], help="with --init: validation frames"
+    )
     p.add_argument(
         "--setting",
         default="itop",
         choices=("itop", "panoptic"),
         help="with --init: prefix of shipped regressor files and fallback prior",
     )
-    p.add_argument("--device", default="cpu", help="torch device to train on (cpu, cuda, mps)")
+    p.add_argument(
+        "--device", type=device, default="cpu", help="torch device to train on (cpu, cuda, mps)"
+    )
     p.add_argument(
         "--threads",
-        type=int,
+        type=nonnegative_int,
         default=1,
         help="torch threads (default 1: small MLP batches gain little from more, and "
         "lose a lot on a busy machine; 0 = torch's default)",
