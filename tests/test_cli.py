@@ -1,8 +1,11 @@
+from pathlib import Path
+
 import pytest
 
 from rposelib.cli import build_parser, main
 from rposelib.errors import ConfigError
 from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.regressors import DEFAULT_OUT
 
 
 def test_help_lists_the_lead_commands(capsys):
@@ -85,3 +88,26 @@ def test_a_notebook_that_times_out_twice_is_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(nbclient.NotebookClient, "execute", hangs)
     res = execute_notebooks(tmp_path, smoke=True, only=["00"])
     assert res[0][2].startswith("CellTimeoutError")
+
+
+def test_training_and_generate_arguments_parse_to_checked_values(tmp_path):
+    p = build_parser()
+    a = p.parse_args(["train2d", "--synth", "itop:2,panoptic:1", "--data", "itop_train#frames=2",
+                      "--out", str(tmp_path / "new" / "m.pt"), "--ema", "0.999", "--lr", "1e-4",
+                      "--canvas", "64x80"])  # fmt: skip
+    assert a.out == tmp_path / "new" / "m.pt" and a.canvas == (64, 80) and a.lr == 1e-4
+    assert a.data == ["itop_train#frames=2"] and a.synth == "itop:2,panoptic:1"
+    assert a.device == "cpu" and a.threads == 2 and a.cache is None
+    t = p.parse_args(["train3d", "--variant", "rpose", "all", "--n-train", "10"])
+    assert Path(t.out) == Path(DEFAULT_OUT) and t.variant == ["rpose", "all"] and t.n_train == 10
+    assert t.keypoints == "auto" and t.threads == 1 and t.max_gap is None
+    g = p.parse_args(["generate", "--preset", "itop", "--frames", "3", "--out", str(tmp_path),
+                      "--resume", "--workers", "0"])  # fmt: skip
+    assert g.resume and not g.overwrite and g.workers == 0 and g.out == tmp_path
+    for bad in (["generate", "--preset", "itop", "--frames", "3", "--out", str(tmp_path),
+                 "--resume", "--overwrite"],
+                ["train3d", "--n-train", "0"],
+                ["train2d", "--synth", "itop:2", "--out", str(tmp_path)]):  # fmt: skip
+        with pytest.raises(SystemExit) as e:
+            p.parse_args(bad)
+        assert e.value.code == 2

@@ -744,6 +744,9 @@ def _cli_cases(root: Path, rng) -> list[Case]:
     ro.mkdir()
     ro.chmod(0o555)
     out = str(root / "o")
+    p2d, gen = str(root / "m.pt"), str(root / "g")
+    stopped = root / "other_set"  # a shard set of other arguments: --resume refuses it
+    write_shards(simple_frames(1, ITOP_XTION, seed=7), stopped, 1, {"command": "other"})
     usage: list[list[str]] = [
         ["bogus"],
         ["bench", "no_such_bench"],
@@ -822,9 +825,107 @@ def _cli_cases(root: Path, rng) -> list[Case]:
         ["export", "--onnx", str(d)],
         ["export", "--onnx", str(root / "x.onnx"), "--detector", str(missing)],
         ["export"],
-    ]
+        # train2d: every value checked before a frame is made
+        ["train2d", "--synth", "itop:2"],  # --out is required
+        ["train2d", "--synth", "itop:2", "--out", ""],
+        ["train2d", "--synth", "itop:2", "--out", str(d)],
+        ["train2d", "--synth", "itop:2", "--out", str(afile / "m.pt")],
+        ["train2d", "--synth", "itop:2", "--out", str(missing / "deep" / "m.pt"), "--cache",
+         str(d)],
+        ["train2d", "--synth", "bogus:2", "--out", p2d],
+        ["train2d", "--synth", "itop:0", "--out", p2d],
+        ["train2d", "--synth", "itop", "--out", p2d],
+        ["train2d", "--val-synth", "itop:-1", "--synth", "itop:2", "--out", p2d],
+        ["train2d", "--data", str(missing), "--out", p2d],
+        ["train2d", "--data", "itop_train#frames=0", "--out", p2d],
+        ["train2d", "--val", "itop_test#bogus=1", "--synth", "itop:2", "--out", p2d],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--arch", "bogus"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--epochs", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--batch-size", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--batch-size", str(10**7)],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--lr", "-1"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--lr", "nan"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--init", str(missing)],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--init", str(d)],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--seed", "-1"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--threads", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--device", "banana"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--device", "cuda:7"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--max-minutes", "-1"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--steps-per-epoch", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--input-scale", "100"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--input-scale", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--canvas", "100000x100000"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--canvas", "4x4"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--label", "bogus"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--pos-weight", "-3"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--stop-after", "0"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--ema", "1"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--ema", "-0.5"],
+        ["train2d", "--synth", "itop:2", "--out", p2d, "--cache", str(d)],
+        # train3d: the same, before 90 s of pairs are made
+        ["train3d", "--variant", "bogus"],
+        ["train3d", "--variant", "rpose", "bogus"],
+        ["train3d", "--n-train", "0"],
+        ["train3d", "--n-train", "-5"],
+        ["train3d", "--n-val", "0"],
+        ["train3d", "--n-test", "0"],
+        ["train3d", "--width", "0"],
+        ["train3d", "--width", str(10**7)],
+        ["train3d", "--blocks", "-1"],
+        ["train3d", "--epochs", "0"],
+        ["train3d", "--lr", "-1"],
+        ["train3d", "--lr", "inf"],
+        ["train3d", "--lr-halve-every", "0"],
+        ["train3d", "--batch-size", "1"],
+        ["train3d", "--dropout", "1"],
+        ["train3d", "--dropout", "-0.1"],
+        ["train3d", "--loss-beta", "-1"],
+        ["train3d", "--max-gap", "0"],
+        ["train3d", "--max-gap", "inf"],
+        ["train3d", "--max-gap", "abc"],
+        ["train3d", "--out", ""],
+        ["train3d", "--out", str(afile)],
+        ["train3d", "--out", str(afile / "sub")],
+        ["train3d", "--init", str(missing), "--data", "itop_test"],
+        ["train3d", "--init", str(afile), "--data", "itop_test"],
+        ["train3d", "--init", "data/regressor", "--data", str(missing)],
+        ["train3d", "--init", "data/regressor", "--data", "itop_test#frames=x"],
+        ["train3d", "--init", "data/regressor", "--data", "itop_test", "--val", ""],
+        ["train3d", "--setting", "bogus"],
+        ["train3d", "--device", "banana"],
+        ["train3d", "--threads", "-1"],
+        ["train3d", "--keypoints", "bogus"],
+        ["train3d", "--detector", str(missing)],
+        ["train3d", "--preset", "bogus"],
+        ["train3d", "--seed", "-1"],
+        ["train3d", "--cache", str(afile)],
+        # generate
+        ["generate", "--preset", "itop", "--frames", "2"],  # --out is required
+        ["generate", "--preset", "bogus", "--frames", "2", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "0", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "-1", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "abc", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", ""],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", str(afile)],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", str(afile / "g")],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--seed", "-1"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--shard-size", "0"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--workers", "-1"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--compression", "10"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--compression", "-1"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--sequence", "--fps",
+         "nan"],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", gen, "--resume",
+         "--overwrite"],
+    ]  # fmt: skip
     if os.geteuid() != 0:  # root writes anywhere: the permission check cannot be seen
         usage += [["prior", "--out", str(ro / "x.npz")], ["reproduce", "--out", str(ro / "b")]]
+        usage += [
+            ["train2d", "--synth", "itop:2", "--out", str(ro / "m.pt")],
+            ["train3d", "--out", str(ro / "r")],
+            ["generate", "--preset", "itop", "--frames", "2", "--out", str(ro / "g")],
+        ]
     library: list[list[str]] = [
         ["inspect", str(bad_npy)],
         ["inspect", str(empty_npy)],
@@ -834,6 +935,12 @@ def _cli_cases(root: Path, rng) -> list[Case]:
         ["run", str(depth), "--out", str(root / "r1"), "--detector", str(bomb), "--quiet"],
         ["run", str(depth), "--out", str(root / "r2"), "--quiet", "--regressor",
          str(regs / "compact-rpose.pt")],
+        # library errors that need more than the arguments, still before any work
+        ["train2d", "--out", p2d],  # no --data nor --synth
+        ["train3d", "--data", "itop_test"],  # --data without --init
+        ["generate", "--preset", "itop_v2", "--frames", "2", "--sequence", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "2", "--fps", "10", "--out", gen],
+        ["generate", "--preset", "itop", "--frames", "2", "--out", str(stopped), "--resume"],
     ]  # fmt: skip
     cases = [Case(4, f"CLI {a[0]}", " ".join(a[1:])[:120] or "(nothing)", cli_run(a, 2))
              for a in usage]  # fmt: skip
@@ -880,6 +987,6 @@ def test_units_cases_are_refused(table):
 def test_cli_usage_errors_are_quick(table):
     """Class 4: every usage error exits 2 within 2 s, before any work."""
     cli = [r for r in table.results if r.case.cls == 4]
-    assert len(cli) >= 80 and all(r.outcome == "clear" for r in cli), [
+    assert len(cli) >= 170 and all(r.outcome == "clear" for r in cli), [
         (r.case.name, r.outcome, r.detail) for r in cli if r.outcome != "clear"
     ]

@@ -74,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--fps",
-        type=float_in(),
+        type=_fps,
         default=None,
         help="frames per second of a --sequence (> 0; default: the sensor's, 30)",
     )
@@ -104,6 +104,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_generate)
+
+
+def _fps(text: str) -> float:
+    """``--fps``: a finite number (whether it is > 0 and fits the preset, the sequence checks)."""
+    try:
+        value = float_in()(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a finite number (expected frames per second > 0)"
+        ) from None
+    return value
 
 
 def _render(job: tuple[str, int, int]) -> Frame:
