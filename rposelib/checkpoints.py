@@ -21,10 +21,12 @@ Saving is atomic: the file is written beside its destination and renamed.
 
 from __future__ import annotations
 
+import glob
 import os
 import pickle
 import re
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -74,6 +76,28 @@ def to_plain(obj: Any, where: str = "checkpoint") -> Any:
     )
 
 
+#: A temporary checkpoint file older than this (seconds) was left by a stopped writer.
+STALE_TMP_S = 600.0
+
+
+def _remove_stale_temporaries(path: Path, min_age_s: float = STALE_TMP_S) -> int:
+    """Delete the ``.<name>.*.tmp`` files a killed :func:`save_checkpoint` left beside ``path``.
+
+    A younger file may be another process's write in progress and is kept. Returns
+    how many were removed.
+    """
+    now = time.time()
+    n = 0
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        try:
+            if now - tmp.stat().st_mtime >= min_age_s:
+                tmp.unlink()
+                n += 1
+        except OSError:
+            continue
+    return n
+
+
 def save_checkpoint(
     path: str | os.PathLike,
     model_name: str,
@@ -115,6 +139,7 @@ def save_checkpoint(
         "extra": to_plain(dict(extra), "extra") if extra is not None else None,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:

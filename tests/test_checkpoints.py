@@ -46,3 +46,22 @@ def test_refuses_unloadable_content(tmp_path):
     with pytest.raises(CheckpointError, match=r"config\['f'\]"):
         save_checkpoint(tmp_path / "m.pt", "x", {"f": object()}, {})
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_stale_temporaries_of_a_killed_save_are_removed_on_the_next_save(tmp_path):
+    import os
+    import time
+
+    import torch
+
+    from rposelib.checkpoints import STALE_TMP_S, save_checkpoint
+
+    out = tmp_path / "m.pt"
+    old = tmp_path / ".m.pt.abc123.tmp"  # what a SIGKILL mid-write leaves
+    young = tmp_path / ".m.pt.def456.tmp"  # perhaps another process writing now
+    for p in (old, young):
+        p.write_bytes(b"partial")
+    past = time.time() - STALE_TMP_S - 5
+    os.utime(old, (past, past))
+    save_checkpoint(out, "tiny", {}, {"w": torch.zeros(2)})
+    assert out.is_file() and not old.exists() and young.exists()

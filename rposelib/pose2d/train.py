@@ -612,11 +612,10 @@ def _save(
     prov = dict(trained_on or {})
     prov.update({"epochs_done": epoch, "seed": cfg.seed, "init": init})
     extra = {"history": history, "epoch": epoch}
-    # save_checkpoint writes CPU copies of every tensor (model and optimiser state)
-    published = avg if avg is not None else model
-    save_checkpoint(
-        out, model.arch, config, published.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
-    )
+    # save_checkpoint writes CPU copies of every tensor (model and optimiser state).
+    # The state file goes first: a run stopped between the two writes leaves the state
+    # ahead of the model file, never the model ahead of the state it can resume from
+    # (resume then rewrites the model file at the next epoch).
     extra_state = dict(extra, optimizer=opt.state_dict())
     if avg is not None:
         extra_state["ema"] = avg.state_dict()
@@ -628,6 +627,10 @@ def _save(
         trained_on=prov,
         extra=extra_state,
         kind="pose2d-state",
+    )
+    published = avg if avg is not None else model
+    save_checkpoint(
+        out, model.arch, config, published.state_dict(), trained_on=prov, extra=extra, kind="pose2d"
     )
 
 
