@@ -269,6 +269,16 @@ def open_source(
     def cap(n: int | None) -> int | None:
         return n if max_frames is None or n is None else min(n, max_frames)
 
+    def files_source(kind: str, description: str, files: list[Path]) -> DepthSource:
+        return DepthSource(
+            kind,
+            description,
+            cap(_count_frames(files, key)),
+            fps,
+            cam if isinstance(cam, Camera) else None,
+            lambda: capped(_file_frames(files, units, cam, key)),
+        )
+
     if live:
         if spec is not None:
             raise ConfigError(f"give either an input ({spec}) or live=True, not both")
@@ -279,14 +289,7 @@ def open_source(
     text = str(spec)
     if any(ch in text for ch in "*?["):
         files = list_depth_files(text)
-        return DepthSource(
-            "files",
-            f"{len(files)} depth files matching {text!r}",
-            cap(_count_frames(files, key)),
-            fps,
-            cam if isinstance(cam, Camera) else None,
-            lambda: capped(_file_frames(files, units, cam, key)),
-        )
+        return files_source("files", f"{len(files)} depth files matching {text!r}", files)
     path = Path(text)
     if not path.exists():
         raise DataFormatError(f"{path}: no such file or folder")
@@ -352,24 +355,9 @@ def open_source(
         )
     if path.is_dir():
         files = list_depth_files(path)
-        return DepthSource(
-            "files",
-            f"{len(files)} depth files in {path}",
-            cap(_count_frames(files, key)),
-            fps,
-            cam if isinstance(cam, Camera) else None,
-            lambda: capped(_file_frames(files, units, cam, key)),
-        )
+        return files_source("files", f"{len(files)} depth files in {path}", files)
     if suffix in DEPTH_SUFFIXES:
-        files = [path]
-        return DepthSource(
-            "file",
-            f"depth file {path}",
-            cap(_count_frames(files, key)),
-            fps,
-            cam if isinstance(cam, Camera) else None,
-            lambda: capped(_file_frames(files, units, cam, key)),
-        )
+        return files_source("file", f"depth file {path}", [path])
     raise DataFormatError(
         f"{path}: no reader for it; expected a depth file ({', '.join(DEPTH_SUFFIXES)}), a "
         "folder or glob of them, an ITOP *_depth_map.h5, a CMU Panoptic sequence folder, or a "
