@@ -93,8 +93,10 @@ def test_inspect_shards(capsys, tmp_path):
 
 
 def test_inspect_errors(capsys, tmp_path, itop_pair):
-    rc, _, err = _run(capsys, tmp_path / "missing")
-    assert rc == 1 and "no such file or folder" in err
+    for missing in (tmp_path / "missing", tmp_path / "sub.dat"):  # usage errors: exit 2
+        with pytest.raises(SystemExit) as e:
+            _run(capsys, missing)
+        assert e.value.code == 2 and "does not exist" in capsys.readouterr().err
     bad = tmp_path / "x.txt"
     bad.write_text("hi")
     rc, _, err = _run(capsys, bad)
@@ -104,8 +106,6 @@ def test_inspect_errors(capsys, tmp_path, itop_pair):
         f.create_dataset("id", data=np.array([b"00_00000"]))
     rc, _, err = _run(capsys, lonely)
     assert rc == 1 and "needs both ITOP_top_train_depth_map.h5" in err
-    rc, _, err = _run(capsys, tmp_path / "sub.dat")
-    assert rc == 1
 
 
 def test_inspect_path_returns_a_dict(itop_pair):
