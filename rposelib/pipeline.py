@@ -324,13 +324,11 @@ class Pipeline:
                 regressor or paths["regressor"], variant=variant, return_checkpoint=True
             )
             opts = LiftOptions.from_record((ck.get("trained_on") or {}).get("lift_options"))
-            if int8 == "auto":
+            if int8 == "auto":  # (int8 was checked on entry)
                 shipped = regressor is None and (setting, variant) in INT8_SHIPPED
                 use_int8 = shipped and _has_int8_engine()
-            elif isinstance(int8, bool):
-                use_int8 = int8
             else:
-                raise ConfigError(f"int8 must be True, False or 'auto', got {int8!r}")
+                use_int8 = int8
             if use_int8:
                 reg = fast_regressor(reg, int8=True)
         if given_opts is not None:
@@ -387,12 +385,14 @@ class Pipeline:
                 f"depth has dtype {d.dtype}, expected float32 metres "
                 "(read millimetre files with rposelib.datasets.files.read_depth_file)"
             )
-        if not np.all(np.isfinite(d)) or np.any(d < 0):
+        # two reductions see everything: NaN propagates through both, inf and negatives
+        # land on an end
+        lo, hi = (float(d.min()), float(d.max())) if d.size else (0.0, 0.0)
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0:
             raise ValueRangeError(
                 "depth contains NaN, inf or negative values; expected metres >= 0 "
                 "(0 = no reading); clean it with rposelib.frames.sanitize_depth"
             )
-        hi = float(d.max()) if d.size else 0.0
         if hi >= MAX_DEPTH_M or 0 < hi < MIN_MAX_DEPTH_M:
             looks = "millimetres (divide by 1000)" if hi >= MAX_DEPTH_M else "the wrong units"
             raise ValueRangeError(
