@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from rposelib.cli import main
 from rposelib.config import inference_threads
@@ -16,6 +17,7 @@ from rposelib.pose2d import backends
 from rposelib.pose2d.backends import (
     BackendUnavailableError,
     available_backends,
+    make_backend,
     onnx_session_options,
     onnxruntime_installed,
     resolve_backend,
@@ -81,6 +83,24 @@ def test_batches_odd_sizes_and_padding_like_eager(backend, flip):
         for a, b in zip(det.predict_maps(x), ref.predict_maps(x), strict=True):
             assert a.shape == b.shape
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-5)
+
+
+@needs_ort
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_onnx_batch_split_across_sessions_equals_one_session(threads):
+    """A batch cut into ``threads`` chunks on single-threaded sessions gives one session's maps."""
+    rng = np.random.default_rng(5)
+    model = build_model("mpm", seed=2, num_stages=2)
+    one = make_backend("onnx", model, torch.device("cpu"), 1)
+    split = make_backend("onnx", model, torch.device("cpu"), threads)
+    for n in (1, 2, 3, 5):
+        x = rng.uniform(0.5, 5.0, (n, 1, 48, 64)).astype(np.float32)
+        ref = [one(x[i : i + 1]) for i in range(n)]
+        hm, pf = split(x)
+        assert hm.shape[0] == pf.shape[0] == n
+        for i, (rh, rp) in enumerate(ref):
+            np.testing.assert_allclose(hm[i : i + 1], rh, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(pf[i : i + 1], rp, rtol=0, atol=1e-6)
 
 
 def test_auto_is_the_fastest_installed_and_detector_default_is_eager():

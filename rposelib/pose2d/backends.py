@@ -45,6 +45,7 @@ import os
 import tempfile
 import warnings
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Final
 
@@ -368,18 +369,55 @@ def onnx_session_options(threads: int | None = None) -> Any:
 
 
 class _OnnxBackend(CNNBackend):
+    """ONNX Runtime, with a batch of two or more split across single-threaded sessions.
+
+    One input (batch 1) runs on a session with ``threads`` intra-op threads. A
+    larger batch (the frame and its mirror of the flip test, or an offline batch)
+    is cut into ``threads`` chunks that run at the same time, each on its own
+    session with one intra-op thread (ONNX Runtime releases the GIL while it
+    runs). On the 2-core CPU the MPM's small layers gain little from a second
+    intra-op thread (batch 1 at 176x132: 4.5 ms on 1 thread, 4.4 ms on 2), while
+    the two halves of a batch of 2 on two sessions take the time of one (flip
+    test: 4.3 ms against 7.8 ms for one 2-thread session); ``rpose bench
+    pipeline`` measures it. Each sample's maps are the same either way: the
+    graph treats the samples of a batch independently.
+    """
+
     name = "onnx"
 
     def __init__(self, model: PoseCNN, device: torch.device, threads: int | None = None) -> None:
         super().__init__(model, device)
-        ort = _import_onnxruntime()
-        self.session = ort.InferenceSession(
-            _cached_onnx(model), onnx_session_options(threads), providers=["CPUExecutionProvider"]
+        self._ort = _import_onnxruntime()
+        self._graph = _cached_onnx(model)
+        self.threads = int(threads or inference_threads())
+        self.session = self._session(self.threads)
+        self._split: list[Any] = []  # the single-threaded sessions, made on first use
+        self._pool: ThreadPoolExecutor | None = None
+
+    def _session(self, threads: int) -> Any:
+        return self._ort.InferenceSession(
+            self._graph, onnx_session_options(threads), providers=["CPUExecutionProvider"]
         )
 
-    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        hm, pf = self.session.run(None, {"x": np.ascontiguousarray(x, dtype=np.float32)})
+    def _run(self, session: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        hm, pf = session.run(None, {"x": x})
         return hm, pf
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.ascontiguousarray(x, dtype=np.float32)
+        parts = min(len(x), self.threads)
+        if parts < 2:
+            return self._run(self.session, x)
+        if not self._split:
+            self._split = [self._session(1) for _ in range(self.threads)]
+            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rpose-onnx")
+        assert self._pool is not None
+        chunks = np.array_split(x, parts)
+        later = [
+            self._pool.submit(self._run, self._split[i], c) for i, c in enumerate(chunks[1:], 1)
+        ]
+        outs = [self._run(self._split[0], chunks[0])] + [f.result() for f in later]
+        return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
 
 
 _CLASSES: Final[dict[str, type[CNNBackend]]] = {

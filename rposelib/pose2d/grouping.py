@@ -215,30 +215,44 @@ def find_peaks(heatmaps: np.ndarray, params: GroupingParams | None = None) -> Pe
     size = int(params.nms_size)
     if size < 1:
         raise ValueRangeError(f"nms_size must be >= 1, got {size}")
-    local_max = maximum_filter(heat, size=(1, size, size), mode="constant", cval=-np.inf)
-    is_peak = (heat >= local_max) & (heat > params.peak_threshold)
-    # plateaus (exact ties): keep only the first cell in raster order
-    pad = np.pad(heat, ((0, 0), (1, 1), (1, 1)), mode="constant", constant_values=-np.inf)
     h, w = heat.shape[1:]
+    pad = np.pad(heat, ((0, 0), (1, 1), (1, 1)), mode="constant", constant_values=-np.inf)
+    # the four neighbours before a cell in raster order (left, up-left, up, up-right) and
+    # the four after it: on a plateau (exact ties) only the first cell is a peak
     earlier = np.maximum.reduce(
         [pad[:, 1 : h + 1, 0:w], pad[:, 0:h, 0:w], pad[:, 0:h, 1 : w + 1], pad[:, 0:h, 2 : w + 2]]
     )
-    is_peak &= heat > earlier
+    is_peak = heat > earlier
+    is_peak &= heat > params.peak_threshold
+    if size == 3:  # the 3x3 window is those eight neighbours: no separate filter needed
+        later = np.maximum.reduce(
+            [
+                pad[:, 1 : h + 1, 2 : w + 2],
+                pad[:, 2 : h + 2, 0:w],
+                pad[:, 2 : h + 2, 1 : w + 1],
+                pad[:, 2 : h + 2, 2 : w + 2],
+            ]
+        )
+        is_peak &= heat >= later
+    else:
+        local_max = maximum_filter(heat, size=(1, size, size), mode="constant", cval=-np.inf)
+        is_peak &= heat >= local_max
     joint, y, x = np.nonzero(is_peak)  # sorted by joint (C order)
     score = heat[joint, y, x]
     xy = np.stack([x, y], axis=1).astype(np.float64)
     if params.subpixel and len(joint):
         # parabola through the log-confidences of the two neighbours (exact for a
         # Gaussian peak); no refinement along an axis where a neighbour is off the grid
-        logh = np.log(np.maximum(heat, 1e-4))
-        pad = np.pad(logh, ((0, 0), (1, 1), (1, 1)), mode="constant", constant_values=np.nan)
         yy, xx = y + 1, x + 1
-        c = pad[joint, yy, xx]
-        neighbours = (
-            (pad[joint, yy, xx - 1], pad[joint, yy, xx + 1]),
-            (pad[joint, yy - 1, xx], pad[joint, yy + 1, xx]),
-        )
-        for axis, (lo, hi) in enumerate(neighbours):
+        near = np.stack(
+            [pad[joint, yy, xx - 1], pad[joint, yy, xx + 1], pad[joint, yy - 1, xx],
+             pad[joint, yy + 1, xx], pad[joint, yy, xx]]
+        )  # fmt: skip
+        logs = np.log(np.maximum(near, np.float32(1e-4)))
+        logs[near == -np.inf] = np.nan  # off the grid
+        c = logs[4]
+        for axis in (0, 1):
+            lo, hi = logs[2 * axis], logs[2 * axis + 1]
             curv = lo - 2.0 * c + hi
             ok = np.isfinite(curv) & (curv < -1e-9)
             off = np.where(ok, 0.5 * (lo - hi) / np.where(ok, curv, -1.0), 0.0)
@@ -247,10 +261,19 @@ def find_peaks(heatmaps: np.ndarray, params: GroupingParams | None = None) -> Pe
     return Peaks(joint.astype(np.int64), xy, score.astype(np.float32), start)
 
 
+#: (L,) joint index of each limb's two ends.
+_LIMB_A = np.array([a for a, _ in LIMBS], dtype=np.int64)
+_LIMB_B = np.array([b for _, b in LIMBS], dtype=np.int64)
+_SAMPLES: dict[int, np.ndarray] = {}
+
+
 def score_limbs(
     pafs: np.ndarray, peaks: Peaks, params: GroupingParams | None = None
 ) -> list[LimbCandidates]:
     """PAF line-integral score of every candidate pair, per limb.
+
+    Every pair of every limb is scored in one vectorised pass (the pairs of all
+    limbs side by side), then cut into one ``(nA, nB)`` matrix per limb.
 
     Args:
         pafs: (2 L, h, w) part affinity fields.
@@ -262,27 +285,43 @@ def score_limbs(
     """
     params = params or GroupingParams()
     h, w = pafs.shape[1:]
-    t = np.linspace(0.0, 1.0, int(params.paf_samples))
-    out: list[LimbCandidates] = []
-    for li, (ja, jb) in enumerate(LIMBS):
-        a = peaks.xy[peaks.of(ja)]
-        b = peaks.xy[peaks.of(jb)]
-        if len(a) == 0 or len(b) == 0:
-            out.append(LimbCandidates(li, np.full((len(a), len(b)), -np.inf)))
-            continue
-        vec = b[None, :, :] - a[:, None, :]  # (nA, nB, 2)
-        norm = np.linalg.norm(vec, axis=-1)
-        unit = vec / np.maximum(norm, 1e-9)[..., None]
-        pts = a[:, None, None, :] + t[None, None, :, None] * vec[:, :, None, :]  # (nA,nB,K,2)
+    k = int(params.paf_samples)
+    t = _SAMPLES.get(k)
+    if t is None:
+        t = _SAMPLES[k] = np.linspace(0.0, 1.0, k)
+    n = np.diff(peaks.start)
+    na, nb = n[_LIMB_A], n[_LIMB_B]
+    counts = na * nb
+    total = int(counts.sum())
+    scores = np.empty(0)
+    if total:
+        limb = np.repeat(np.arange(NUM_LIMBS), counts)  # (N,) the limb of each pair
+        pair = np.arange(total) - (np.cumsum(counts) - counts)[limb]  # index within its limb
+        nbl = nb[limb]
+        a = peaks.xy[peaks.start[_LIMB_A][limb] + pair // nbl]  # (N, 2)
+        b = peaks.xy[peaks.start[_LIMB_B][limb] + pair % nbl]
+        vec = b - a
+        norm = np.sqrt((vec * vec).sum(axis=1))  # as np.linalg.norm computes it
+        unit = vec / np.maximum(norm, 1e-9)[:, None]
+        pts = a[:, None, :] + t[None, :, None] * vec[:, None, :]  # (N, K, 2)
         xi = np.clip(np.rint(pts[..., 0]).astype(np.int64), 0, w - 1)
         yi = np.clip(np.rint(pts[..., 1]).astype(np.int64), 0, h - 1)
-        fx = pafs[2 * li][yi, xi]
-        fy = pafs[2 * li + 1][yi, xi]
-        dots = fx * unit[..., 0, None] + fy * unit[..., 1, None]  # (nA, nB, K)
+        lin = yi * w + xi
+        lin += (2 * h * w) * limb[:, None]
+        flat = np.asarray(pafs).reshape(-1)
+        fx = flat.take(lin)
+        fy = flat.take(lin + h * w)
+        dots = fx * unit[:, 0, None] + fy * unit[:, 1, None]  # (N, K)
         mean = dots.mean(axis=-1) + np.minimum(0.5 * h / np.maximum(norm, 1e-9) - 1.0, 0.0)
         frac = (dots > params.paf_threshold).mean(axis=-1)
         ok = (frac >= params.min_sample_fraction) & (mean > 0) & (norm > 1e-9)
-        out.append(LimbCandidates(li, np.where(ok, mean, -np.inf)))
+        scores = np.where(ok, mean, -np.inf)
+    ends = np.cumsum(counts).tolist()
+    out: list[LimbCandidates] = []
+    begin = 0
+    for li, (ra, rb, end) in enumerate(zip(na.tolist(), nb.tolist(), ends, strict=True)):
+        out.append(LimbCandidates(li, scores[begin:end].reshape(ra, rb)))
+        begin = end
     return out
 
 
@@ -290,18 +329,24 @@ def match_limbs(candidates: list[LimbCandidates], peaks: Peaks) -> list[LimbCand
     """Bipartite matching of each limb's candidates (in place; also returned).
 
     Each peak is used at most once per limb; the assignment maximises the summed
-    PAF score among the accepted pairs.
+    PAF score among the accepted pairs. Where no two accepted pairs share a peak
+    (one person in view, and most limbs of a crowd) that assignment is every
+    accepted pair, and the Hungarian solver is skipped.
     """
     for cand in candidates:
         s = cand.score
-        if s.size == 0 or not np.isfinite(s).any():
+        ok = np.isfinite(s)
+        if not ok.any():
             cand.matches = np.zeros((0, 3))
             continue
         ja, jb = LIMBS[cand.limb]
-        cost = np.where(np.isfinite(s), -s, 1e6)
-        rows, cols = linear_sum_assignment(cost)
-        keep = np.isfinite(s[rows, cols])
-        rows, cols = rows[keep], cols[keep]
+        if ok.sum(axis=0).max() <= 1 and ok.sum(axis=1).max() <= 1:
+            rows, cols = np.nonzero(ok)
+        else:
+            cost = np.where(ok, -s, 1e6)
+            rows, cols = linear_sum_assignment(cost)
+            keep = ok[rows, cols]
+            rows, cols = rows[keep], cols[keep]
         cand.matches = np.stack(
             [rows + peaks.start[ja], cols + peaks.start[jb], s[rows, cols]], axis=1
         ).astype(np.float64)
