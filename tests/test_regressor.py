@@ -221,3 +221,27 @@ def test_fast_regressor_matches_eval_model(variant: str) -> None:
         np.testing.assert_allclose(
             fast_regressor(m, int8=True).predict(lifted, conf), lifted, atol=1e-5
         )
+
+
+@pytest.mark.parametrize("variant", ["rpose", "rpose_conf", "creg"])
+def test_predict_equals_the_torch_formula_in_every_chunk_and_keeps_train_mode(variant) -> None:
+    """predict's numpy (de)standardisation gives the torch formula's floats exactly."""
+    lifted, target = _poses(11, seed=4)
+    stats = fit_standardizer(lifted, target, shared=VARIANTS[variant]["residual"])
+    m = build_regressor(variant, width=16, num_blocks=1, stats=stats, seed=3, zero_init=False)
+    conf = np.random.default_rng(5).uniform(0, 1, (11, J)).astype(np.float32)
+    c = conf if variant == "rpose_conf" else None
+    m.eval()
+    with torch.inference_mode():
+        x = torch.from_numpy(lifted)
+        ref = m(m.standardize(x, None if c is None else torch.from_numpy(c)))
+        ref = (ref * m.out_std + m.out_mean).numpy()
+    m.train()
+    for bs in (4096, 4, 1):
+        out = m.predict(lifted, c, batch_size=bs)
+        assert out.dtype == np.float32 and out.shape == ref.shape and m.training
+        if bs >= len(lifted):
+            np.testing.assert_array_equal(out, ref)
+        else:  # a smaller matmul may sum in another order: float32 rounding only
+            np.testing.assert_allclose(out, ref, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(m.predict(torch.from_numpy(lifted), c), ref)

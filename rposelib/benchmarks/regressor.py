@@ -5,6 +5,10 @@ Run: ``.venv/bin/python -m rposelib.benchmarks.regressor [--quick]`` (or ``rpose
 Prints, for the paper's size (width 2048, 12.8 M parameters) and the compact CPU
 default (width 512):
 
+* ``PoseRegressor.predict`` (numpy in and out, shape and finiteness checks, the
+  standardisation) against the bare forward on an already standardised tensor, at
+  batch 1, interleaved in the same run: the overhead of the public call;
+
 * poses/s at batch 1 and batched (1024 poses per call) for the plain PyTorch
   model (``PoseRegressor``: standardise, BatchNorm, dropout module in eval mode),
   the folded float32 model (``FastRegressor``: BatchNorm and the standardisation
@@ -51,6 +55,11 @@ from rposelib.pose3d.train import evaluate_lifted_set
 from rposelib.skeleton import NUM_JOINTS
 
 warnings.filterwarnings("ignore", message=".*quantiz.*")
+
+FORWARD = "PoseRegressor forward alone (standardised tensor in)"
+PREDICT = "PoseRegressor.predict (numpy in and out, checks, standardisation)"
+#: issue 20: ``predict`` at batch 1 costs at most this much more than the bare forward
+TARGET_PREDICT_OVERHEAD = 0.05
 warnings.filterwarnings("ignore", category=DeprecationWarning)
 
 
@@ -102,15 +111,25 @@ def speed_rows(width: int, quick: bool) -> list[dict]:
     fast8 = fast_regressor(model, int8=True)
     J = NUM_JOINTS
     names = (
+        FORWARD,
+        PREDICT,
         "PoseRegressor fp32 (plain PyTorch, eval)",
         "FastRegressor fp32 (BN + standardisation folded)",
         "FastRegressor int8 hidden layers",
     )
-    fns = (lambda x: model(model.standardize(x)), fast32, fast8)
     x1, xb = torch.randn(1, J, 3), torch.randn(big, J, 3)
-    b1 = _rates([lambda f=f: f(x1) for f in fns], 1, seconds, repeats)
+    z1, zb = model.standardize(x1), model.standardize(xb)
+    n1, nb = x1.numpy(), xb.numpy()
+    # the bare forward takes the standardised tensor; predict takes and returns numpy
+    one = (lambda: model(z1), lambda: model.predict(n1))
+    many = (lambda: model(zb), lambda: model.predict(nb))
+    fns = (lambda x: model(model.standardize(x)), fast32, fast8)
+    b1 = _rates([*one] + [lambda f=f: f(x1) for f in fns], 1, seconds, repeats)
     bb = _rates(
-        [lambda f=f: f(xb) for f in fns] + [_matmul_chain(fast32, big)], big, seconds, repeats
+        [*many] + [lambda f=f: f(xb) for f in fns] + [_matmul_chain(fast32, big)],
+        big,
+        seconds,
+        repeats,
     )
     return [
         {"width": width, "model": n, "b1": r1, "bb": rb, "bound": bb[-1]}
@@ -241,14 +260,19 @@ def run(quick: bool = False) -> str:
     ]
     default_threads = torch.get_num_threads()
     paper_b1: list[tuple[float, str, int]] = []
+    overhead: list[tuple[int, float]] = []  # (threads, predict time / forward time - 1)
     frac: list[float] = []
     thread_set = [default_threads] if quick or default_threads == 1 else [default_threads, 1]
     for threads in thread_set:
         torch.set_num_threads(threads)
         for width in (2048, 512):
             n = count_parameters(build_regressor("rpose", width=width))
-            for r in speed_rows(width, quick):
-                if width == 2048:
+            rows = speed_rows(width, quick)
+            rate = {r["model"]: r["b1"] for r in rows}
+            if width == 2048:
+                overhead.append((threads, rate[FORWARD] / rate[PREDICT] - 1))
+            for r in rows:
+                if width == 2048 and r["model"] not in (FORWARD, PREDICT):
                     paper_b1.append((r["b1"], r["model"], threads))
                     if r["model"].startswith("FastRegressor fp32"):
                         frac.append(100 * r["bb"] / r["bound"])
@@ -263,6 +287,13 @@ def run(quick: bool = False) -> str:
             f"\nPaper size, batch 1: best {best[0]:,.0f} poses/s ({best[1]}, {best[2]} threads); "
             f"target >= 1,700. Batched fp32 (FastRegressor) at {min(frac):.0f}-{max(frac):.0f}% "
             "of the bare matmul bound; target >= 80%."
+        )
+    for threads, o in overhead:
+        lines.append(
+            f"`PoseRegressor.predict` at batch 1, paper size, {threads} thread(s): "
+            f"{100 * o:+.1f}% time over the bare forward; target <= "
+            f"{100 * TARGET_PREDICT_OVERHEAD:.0f}% "
+            f"({'met' if o <= TARGET_PREDICT_OVERHEAD else 'NOT met'})."
         )
     where, acc = accuracy_rows(quick)
     lines += [

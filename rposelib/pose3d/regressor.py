@@ -370,40 +370,59 @@ class PoseRegressor(nn.Module):
         Returns:
             (N, J, 3) float32 metres, camera frame.
         """
-        x = torch.as_tensor(np.asarray(lifted, dtype=np.float32))
+        if isinstance(lifted, torch.Tensor):
+            lifted = lifted.detach().cpu().numpy()
+        x = np.asarray(lifted, dtype=np.float32)
         J = self.config.num_joints
         if x.ndim != 3 or x.shape[1:] != (J, 3):
             raise ShapeError(f"lifted has {describe_array(x)}, expected (N, {J}, 3) metres")
-        if not bool(torch.isfinite(x).all()):
+        # one sum is finite for finite poses (an overflow to inf falls to the exact test)
+        if not math.isfinite(float(x.sum())) and not np.isfinite(x).all():
             raise ShapeError("lifted poses contain NaN/inf; fill missed joints before regressing")
-        c = None if conf is None else torch.as_tensor(np.asarray(conf, dtype=np.float32))
-        if c is not None and c.shape != x.shape[:2]:
-            raise ShapeError(f"conf has {describe_array(c)}, expected {tuple(x.shape[:2])}")
+        c = None
+        if conf is not None:
+            if isinstance(conf, torch.Tensor):
+                conf = conf.detach().cpu().numpy()
+            c = np.asarray(conf, dtype=np.float32)
+            if c.shape != x.shape[:2]:
+                raise ShapeError(f"conf has {describe_array(c)}, expected {tuple(x.shape[:2])}")
         if x.shape[0] == 0:
             return np.zeros((0, J, 3), dtype=np.float32)
         was_training = self.training
         if was_training:
             self.eval()
+        # (de)standardisation in numpy on views of the buffers: each elementwise float32
+        # operation rounds as torch's does, at a fraction of a tiny tensor op's overhead
+        stats = [getattr(self, n).detach().cpu().numpy() for n in _STAT_BUFFERS]
         try:
-            if x.shape[0] <= batch_size:
-                y = self(self.standardize(x, c)) * self.out_std + self.out_mean
-            else:
-                y = torch.cat(
-                    [
-                        self(
-                            self.standardize(
-                                x[s : s + batch_size], None if c is None else c[s : s + batch_size]
-                            )
-                        )
-                        * self.out_std
-                        + self.out_mean
-                        for s in range(0, x.shape[0], batch_size)
-                    ]
+            out = [
+                self._predict_chunk(
+                    x[s : s + batch_size], None if c is None else c[s : s + batch_size], stats
                 )
+                for s in range(0, x.shape[0], batch_size)
+            ]
         finally:
             if was_training:
                 self.train()
-        return y.numpy()
+        return out[0] if len(out) == 1 else np.concatenate(out)
+
+    def _predict_chunk(
+        self, x: np.ndarray, c: np.ndarray | None, stats: list[np.ndarray]
+    ) -> np.ndarray:
+        """(B, J, 3) metres [+ (B, J) conf] -> (B, J, 3) float32 metres (inference mode)."""
+        in_mean, in_std, out_mean, out_std = stats
+        z = (x - in_mean) / in_std
+        if self.config.channels == 4:
+            if c is None:
+                raise ShapeError("variant rpose_conf needs the per-joint confidence (B, J)")
+            z = np.concatenate([z, c[..., None]], axis=-1)
+        y = self(torch.from_numpy(z)).numpy()
+        y *= out_std
+        y += out_mean
+        return y
+
+
+_STAT_BUFFERS = ("in_mean", "in_std", "out_mean", "out_std")
 
 
 def build_regressor(
