@@ -7,9 +7,10 @@
 #   when it is missing and we are root on a Debian-like system;
 # - then rposelib itself, editable, with the dev extra (jupyter, nbval, pytest,
 #   hypothesis, ruff), the realsense extra (pyrealsense2, for recordings) and
-#   the onnx extra (onnxruntime + onnx: the fastest CPU backend of the 2D CNN);
-#   where a wheel of one of those does not exist, without it (its tests then
-#   skip, and Detector backend "auto" falls back to TorchScript).
+#   the onnx extra (onnxruntime + onnx: the fastest CPU backend of the 2D CNN)
+#   and the numba extra (the compiled lifting kernel); where a wheel of one of
+#   those does not exist, without it (its tests then skip, Detector backend
+#   "auto" falls back to TorchScript, lifting to its numpy path).
 # A stamp file makes a second call cheap: it reinstalls only when
 # pyproject.toml changed.
 set -euo pipefail
@@ -46,8 +47,9 @@ if ! "$VENV/bin/python" -c 'import torch' >/dev/null 2>&1; then
     "$VENV/bin/python" -m pip install -q torch==2.13.0 \
         || "$VENV/bin/python" -m pip install -q 'torch>=2.2,<2.15'
 fi
-echo "[bootstrap] installing rposelib and its dev extra (and the realsense and onnx extras where wheels exist)"
-"$VENV/bin/python" -m pip install -q -e '.[dev,realsense,onnx]' \
+echo "[bootstrap] installing rposelib and its dev extra (and the realsense, onnx and numba extras where wheels exist)"
+"$VENV/bin/python" -m pip install -q -e '.[dev,realsense,onnx,numba]' \
+    || "$VENV/bin/python" -m pip install -q -e '.[dev,onnx,numba]' \
     || "$VENV/bin/python" -m pip install -q -e '.[dev,onnx]' \
     || "$VENV/bin/python" -m pip install -q -e '.[dev,realsense]' \
     || "$VENV/bin/python" -m pip install -q -e '.[dev]'

@@ -4,7 +4,11 @@ Workload: ITOP-sized depth frames (320x240) with sensor holes, people whose 2D
 landmarks are the projections of their joints plus 1.5 px noise, and exactly
 3 missed landmarks per person (score 0, drawn among head, elbows, hands,
 knees and feet), so every person needs the prior. Targets (issue 5):
->= 100,000 people/s batched, <= 0.5 ms for one frame of 4 people.
+>= 100,000 people/s batched, <= 0.5 ms for one frame of 4 people; (issue 20)
+lifting one frame of 4 people, with the ``max_gap`` guard and the hole filling, at
+least as fast as the authors' per-joint loop without either, in the same run.
+The batched rows use lift's default path (the compiled kernel when numba is
+installed); the per-frame lifting rows show the compiled and the numpy path.
 
 Run: ``.venv/bin/python -m rposelib.benchmarks.lifting [--quick]``.
 """
@@ -12,6 +16,7 @@ Run: ``.venv/bin/python -m rposelib.benchmarks.lifting [--quick]``.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
@@ -25,7 +30,7 @@ from rposelib.benchmarks.baselines import (
     recover_reference,
 )
 from rposelib.camera import ITOP_XTION
-from rposelib.pose3d.lifting import lift
+from rposelib.pose3d.lifting import NUMBA_ENV, compiled_lifting, lift
 from rposelib.pose3d.people import lift_people
 from rposelib.pose3d.prior import LimbPrior
 
@@ -94,6 +99,19 @@ def _workload(n_people: int, n_frames: int, seed: int = 0, per_frame: int | None
             ] = z - 0.05
     depth[rng.random(depth.shape) < 0.03] = 0.0
     return poses, kp, depth, frame_index
+
+
+def _official_row(label: str, rate: float, official: float) -> tuple[str, ...]:
+    """A table row: lift's people/s on one frame against the authors' loop's."""
+    ok = rate / official >= TARGET_LIFT_VS_OFFICIAL
+    return (
+        f"lift only, one frame of 4 people, {label} (vs the authors' loop)",
+        f"{rate:,.0f} people/s",
+        f"{official:,.0f} people/s",
+        f"{rate / official:,.2f}x",
+        f">= {TARGET_LIFT_VS_OFFICIAL:g}x",
+        "yes" if ok else "NO",
+    )
 
 
 def _best(fn, repeat: int) -> float:
@@ -214,26 +232,31 @@ def run(quick: bool = False) -> str:
         )
     )
 
-    # lift only, one frame of 4 people: people/s per frame against the authors' loop
+    # lift only, one frame of 4 people: people/s per frame against the authors' loop,
+    # on both paths of lift (the numba kernel when installed, the numpy one)
     t_off, _ = per_call(lambda k, d: lift_official_loop(k, d, CAM), reps)
-    for label, kw in (("plain", {}), ("max_gap 0.5 m", {"max_gap": 0.5})):
-        t_one, _ = per_call(lambda k, d, kw=kw: lift(k, d, CAM, **kw), reps)
-        rows.append(
-            (
-                f"lift only, one frame of 4 people, {label} (vs the authors' loop)",
-                f"{4 / t_one:,.0f} people/s",
-                f"{4 / t_off:,.0f} people/s",
-                f"{t_off / t_one:,.2f}x",
-                f">= {TARGET_LIFT_VS_OFFICIAL:g}x",
-                "yes" if t_off / t_one >= TARGET_LIFT_VS_OFFICIAL else "NO",
-            )
-        )
+    paths = [("compiled", "1")] if compiled_lifting() else []
+    paths.append(("numpy", "0"))
+    saved = os.environ.get(NUMBA_ENV)
+    for path, env in paths:
+        os.environ[NUMBA_ENV] = env
+        for label, kw in (("plain", {}), ("max_gap 0.5 m", {"max_gap": 0.5})):
+            t_one, _ = per_call(lambda k, d, kw=kw: lift(k, d, CAM, **kw), reps)
+            rows.append(_official_row(f"{path}, {label}", 4 / t_one, 4 / t_off))
+    if saved is None:
+        os.environ.pop(NUMBA_ENV, None)
+    else:
+        os.environ[NUMBA_ENV] = saved
+    if not compiled_lifting():
+        note = "(numba is not installed: no compiled rows; pip install 'rposelib[numba]')"
+        rows.append((note, "", "", "", "", ""))
 
     head = ("case", "vectorised", "per-person loop", "speed-up", "target", "met")
     lines = [
         f"Lifting + limb prior on {platform.processor() or platform.machine()}, "
         f"{CAM.width}x{CAM.height} frames, 3 missed joints per person "
-        f"({recovered} recovered in the check set; vectorised == loop: {agree})",
+        f"({recovered} recovered in the check set; vectorised == loop: {agree}); "
+        f"lift's default path: {'compiled (numba)' if compiled_lifting() else 'numpy'}",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "|".join("---" for _ in head) + "|",

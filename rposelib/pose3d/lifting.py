@@ -38,6 +38,7 @@ over people and joints.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -435,9 +436,15 @@ def lift(
     if max_gap is not None and not (max_gap > 0):
         raise ValueRangeError(f"max_gap must be > 0 metres, got {max_gap!r}")
 
+    kernel = _compiled_kernel() if d.dtype == np.float32 and uv.dtype in _KERNEL_UV else None
+    if kernel is not None:
+        return _lift_compiled(kernel, uv, det, d, fi, camera, window, max_window,
+                              window_metres, max_gap)  # fmt: skip
+
     H, W = camera.shape
     flat = d.reshape(-1)
-    uvi = np.rint(uv).astype(np.int64)  # (P, J, 2) the pixel read, (u, v)
+    # (P, J, 2) the pixel read, (u, v); far outside the image (|u| > 1e12) stays far
+    uvi = np.rint(np.clip(uv, -1e12, 1e12)).astype(np.int64)
     # unsigned view: negative indices become huge, so one comparison tests both ends
     inside = np.logical_and.reduce(uvi.view(np.uint64) < _consts(W, H)[0], axis=2)
     inside &= det
@@ -490,6 +497,77 @@ def lift(
         depth_recovered=ok & (source >= 2),
         depth_failed=need,
         depth=zf.astype(np.float32, copy=False),
+        depth_source=source,
+    )
+
+
+#: keypoint dtypes the compiled kernel takes (float32 depth only: its window sums are
+#: exact in float64 in any order, so the loop and numpy's pairwise sum agree)
+_KERNEL_UV = (np.dtype(np.float32), np.dtype(np.float64))
+#: ``RPOSE_NUMBA=0`` keeps lifting on the vectorised numpy path
+NUMBA_ENV = "RPOSE_NUMBA"
+_KERNEL: list[Any] = []  # [kernel or None], filled on first use
+
+
+def _compiled_kernel() -> Any:
+    """:func:`rposelib.pose3d._lift_kernel.lift_kernel`, or None without numba.
+
+    The environment variable :data:`NUMBA_ENV` set to ``0`` turns it off; read on
+    every call (a dictionary look-up), the import is tried once.
+    """
+    if os.environ.get(NUMBA_ENV, "1").strip() == "0":
+        return None
+    if not _KERNEL:
+        try:
+            from rposelib.pose3d._lift_kernel import lift_kernel  # optional: the fast extra
+        except ImportError:
+            lift_kernel = None
+        _KERNEL.append(lift_kernel)
+    return _KERNEL[0]
+
+
+def compiled_lifting() -> bool:
+    """True when :func:`lift` runs its compiled kernel (``numba`` installed, not disabled)."""
+    return _compiled_kernel() is not None
+
+
+def _lift_compiled(
+    kernel: Any,
+    uv: np.ndarray,
+    det: np.ndarray,
+    d: np.ndarray,
+    fi: np.ndarray | None,
+    camera: Camera,
+    window: int,
+    max_window: int,
+    window_metres: float | None,
+    max_gap: float | None,
+) -> LiftResult:
+    """:func:`lift` after its checks, in one compiled pass (see ``_lift_kernel``)."""
+    P, J = det.shape
+    H, W = camera.shape
+    base = np.zeros(P, np.int64) if fi is None else fi * (H * W)
+    cam = _camera_consts(camera, uv.dtype)
+    cam4 = np.concatenate(cam)  # cx, cy, fx, fy
+    points = np.empty((P, J, 3), np.float32)
+    z = np.empty((P, J), np.float32)
+    source = np.empty((P, J), np.int8)
+    failed = np.empty((P, J), bool)
+    status = kernel(
+        np.ascontiguousarray(uv), np.ascontiguousarray(det), d.reshape(-1), base, H, W,
+        int(window), int(max_window),
+        -1.0 if window_metres is None else float(window_metres * camera.fx),
+        -1.0 if max_gap is None else float(max_gap),
+        cam4, points, z, source, failed,
+    )  # fmt: skip
+    if status:
+        raise ValueRangeError(_DEPTH_VALUES_MSG)
+    return LiftResult(
+        points=points,
+        detected=det,
+        depth_recovered=source >= 2,
+        depth_failed=failed,
+        depth=z,
         depth_source=source,
     )
 
