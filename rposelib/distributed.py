@@ -18,8 +18,7 @@ synchronised over the ranks (:func:`convert_sync_batchnorm`) so that one step of
 ``W`` ranks with ``b`` canvases each equals one step of one process with ``W·b``
 canvases. On CUDA that is :class:`torch.nn.SyncBatchNorm`; PyTorch's layer refuses
 CPU tensors, so on CPU (gloo) :class:`SyncBatchNorm` computes the same batch
-statistics with PyTorch's differentiable all-reduce
-(:func:`torch.distributed.nn.functional.all_reduce`).
+statistics and gradients with its own forward and backward (one all-reduce each).
 """
 
 from __future__ import annotations
@@ -35,12 +34,6 @@ from typing import Any
 import numpy as np
 import torch
 import torch.distributed as dist
-
-try:  # PyTorch's differentiable collectives (torch >= 2.x: the functional collectives)
-    from torch.distributed import _functional_collectives as _funcol
-except ImportError:  # pragma: no cover - older torch: the autograd-aware legacy module
-    _funcol = None
-    import torch.distributed.nn.functional as _dist_fn
 from torch import nn
 
 from rposelib.errors import ConfigError
@@ -275,7 +268,11 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
     in training mode with an initialised process group the batch statistics are
     those of the union of every rank's batch, a two-pass mean and (biased) variance
     from PyTorch's differentiable all-reduce, so the backward pass carries every
-    rank's gradient through the shared statistics; running statistics are updated
+    rank's gradient through the shared statistics (each rank's mean and sum of squares
+    in float32, combined in float64 by one all-reduce per layer, the normalisation
+    one multiply-add: on a CPU the layer costs less than a plain batch norm, where a
+    float64 reduction over the activations made it the largest share of a step);
+    running statistics are updated
     with the unbiased variance, as :class:`torch.nn.BatchNorm2d` does. In eval mode
     and without a process group it is plain batch norm. Any input ``(B, C, ...)``.
     """
@@ -290,17 +287,9 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
         if not sync:
             return super().forward(input)
         self._check_input_dim(input)
-        c = input.shape[1]
-        dims = [0, *range(2, input.dim())]
-        # statistics accumulated in float64: the sums of W ranks round like one batch's
-        count = torch.full((1,), float(input.numel() // max(1, c)), dtype=torch.float64)
-        local = torch.cat([input.sum(dims, dtype=torch.float64), count.to(input.device)])
-        sums = _all_reduce_autograd(local)
-        n = sums[c]
-        shape = [1, c] + [1] * (input.dim() - 2)
-        mean = sums[:c] / n
-        centred = input - mean.to(input.dtype).view(shape)
-        var = _all_reduce_autograd((centred * centred).sum(dims, dtype=torch.float64)) / n
+        w = self.weight if self.affine else None
+        b = self.bias if self.affine else None
+        out, mean, var, n = _SyncBatchNormFn.apply(input, w, b, float(self.eps))
         if self.track_running_stats and self.running_mean is not None:
             with torch.no_grad():
                 self.num_batches_tracked.add_(1)
@@ -310,19 +299,77 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
                     else 1.0 / float(self.num_batches_tracked)
                 )
                 unbiased = var * (n / (n - 1).clamp_min(1.0))
-                self.running_mean.mul_(1.0 - m).add_(mean.detach().to(input.dtype), alpha=m)
-                self.running_var.mul_(1.0 - m).add_(unbiased.detach().to(input.dtype), alpha=m)
-        out = centred * torch.rsqrt(var + self.eps).to(input.dtype).view(shape)
-        if self.affine:
-            out = out * self.weight.view(shape) + self.bias.view(shape)
+                self.running_mean.mul_(1.0 - m).add_(mean.to(input.dtype), alpha=m)
+                self.running_var.mul_(1.0 - m).add_(unbiased.to(input.dtype), alpha=m)
         return out
 
 
-def _all_reduce_autograd(values: torch.Tensor) -> torch.Tensor:
-    """Sum of ``values`` over the ranks, differentiable (the backward sums the gradients)."""
-    if _funcol is not None:
-        return _funcol.wait_tensor(_funcol.all_reduce(values, "sum", dist.group.WORLD))
-    return _dist_fn.all_reduce(values)  # pragma: no cover
+class _SyncBatchNormFn(torch.autograd.Function):
+    """Batch norm over the union of the ranks' batches, forward and backward by hand.
+
+    Forward: each rank's mean and sum of squares about it (float32 sums: a float64
+    reduction over a CPU activation costs ten times more), and one all-reduce of the
+    count, count x mean and squares + count x mean^2 in float64 give the union's mean
+    and (biased) variance; ``y = (x - mean) / sqrt(var + eps) * w + b`` is one
+    multiply-add on the locally centred input. Backward: the per-channel sums of
+    ``dy`` and ``dy (x - mean)`` are all-reduced (one call) and give the textbook
+    batch-norm input gradient of the union; the weight and bias gradients are the
+    rank's own (DistributedDataParallel averages them). A few passes over the
+    activation each way, where composing the layer from autograd's elementwise
+    operations took some twenty-five.
+    """
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, eps):  # noqa: D102 (torch's API)
+        c = x.shape[1]
+        dims = [0, *range(2, x.dim())]
+        shape = [1, c] + [1] * (x.dim() - 2)
+        count = float(x.numel() // max(1, c))
+        mean_l = x.sum(dims) / count
+        centred = x - mean_l.view(shape)
+        m64 = mean_l.double()
+        sq_l = (centred * centred).sum(dims).double()
+        n_l = torch.full((1,), count, dtype=torch.float64, device=x.device)
+        stats = torch.cat([count * m64, sq_l + count * m64 * m64, n_l])
+        dist.all_reduce(stats)
+        n = stats[2 * c]
+        mean = stats[:c] / n
+        var = (stats[c : 2 * c] / n - mean * mean).clamp_min(0.0)
+        invstd = torch.rsqrt(var + eps)
+        delta = (m64 - mean).to(x.dtype)  # x - mean = centred + delta
+        inv = invstd.to(x.dtype)
+        scale = inv if weight is None else inv * weight
+        shift = delta * scale if bias is None else delta * scale + bias
+        out = torch.addcmul(shift.view(shape), centred, scale.view(shape))
+        ctx.save_for_backward(centred, weight, delta, inv)
+        ctx.n = float(n)
+        ctx.has_bias = bias is not None
+        ctx.mark_non_differentiable(mean, var, n)
+        return out, mean, var, n
+
+    @staticmethod
+    def backward(ctx, dy, _mean, _var, _n):  # noqa: D102 (torch's API)
+        centred, weight, delta, inv = ctx.saved_tensors
+        c = centred.shape[1]
+        dims = [0, *range(2, centred.dim())]
+        shape = [1, c] + [1] * (centred.dim() - 2)
+        dy = dy.contiguous()
+        sum_dy = dy.sum(dims)
+        sum_dy_xmu = (dy * centred).sum(dims) + delta * sum_dy  # sum dy (x - mean)
+        grad_w = sum_dy_xmu * inv if weight is not None else None
+        grad_b = sum_dy if ctx.has_bias else None
+        total = torch.cat([sum_dy, sum_dy_xmu]).double()
+        dist.all_reduce(total)
+        n = ctx.n
+        inv64 = inv.double()
+        a = total[:c] / n  # mean of dy over the union
+        k2 = total[c:] * inv64 * inv64 / n  # mean of dy (x - mean) / (var + eps)
+        k = inv if weight is None else inv * weight
+        # dx = k (dy - a - (x - mean) k2), with x - mean = centred + delta
+        const = (a + delta.double() * k2).to(dy.dtype)
+        dx = torch.addcmul(dy, centred, -k2.to(dy.dtype).view(shape))
+        dx.sub_(const.view(shape)).mul_(k.view(shape))
+        return dx, grad_w, grad_b, None
 
 
 def _swap_batchnorm(module: nn.Module, make: Any) -> nn.Module:

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import torch.distributed as dist
+from torch import nn
 
 from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint
@@ -169,3 +171,37 @@ def test_generate_two_workers_write_the_same_shards(tmp_path: Path) -> None:
 
 if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "worker":
     _worker(Path(sys.argv[2]))
+
+
+def test_sync_batchnorm_forward_backward_equal_batchnorm(tmp_path: Path) -> None:
+    """In a one-rank group the hand-written layer gives BatchNorm2d's numbers (train mode)."""
+    dist.init_process_group(
+        "gloo", init_method=f"file://{tmp_path / 'store'}", rank=0, world_size=1
+    )
+    try:
+        torch.manual_seed(0)
+        ref = nn.BatchNorm2d(6)
+        with torch.no_grad():
+            ref.weight.uniform_(0.5, 2.0)
+            ref.bias.uniform_(-1.0, 1.0)
+        layer = distributed.convert_sync_batchnorm(nn.Sequential(nn.BatchNorm2d(6)))[0]
+        layer.load_state_dict(ref.state_dict())
+        assert isinstance(layer, distributed.SyncBatchNorm)
+        x = (torch.randn(4, 6, 9, 11) * 3 + 5).requires_grad_()  # mean >> std: cancellation
+        x2 = x.detach().clone().requires_grad_()
+        g = torch.randn(4, 6, 9, 11)
+        y, y2 = ref(x), layer(x2)
+        (y * g).sum().backward()
+        (y2 * g).sum().backward()
+        torch.testing.assert_close(y2, y, rtol=0, atol=1e-5)
+        torch.testing.assert_close(x2.grad, x.grad, rtol=0, atol=1e-5)
+        for a, b in ((layer.weight.grad, ref.weight.grad), (layer.bias.grad, ref.bias.grad)):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-4)
+        for name in ("running_mean", "running_var"):
+            torch.testing.assert_close(
+                getattr(layer, name), getattr(ref, name), rtol=1e-5, atol=1e-6
+            )
+        layer.eval()
+        torch.testing.assert_close(layer(x2), ref.eval()(x), rtol=0, atol=1e-5)
+    finally:
+        dist.destroy_process_group()

@@ -39,7 +39,7 @@ _TORCHRUN = Path(sys.executable).with_name("torchrun")
 def _settings(quick: bool) -> dict[str, Any]:
     if quick:
         return {"steps": 4, "batch": 2, "canvas": (64, 80), "frames": 8}
-    return {"steps": 12, "batch": 4, "canvas": (128, 160), "frames": 40}
+    return {"steps": 10, "batch": 16, "canvas": (128, 160), "frames": 400}
 
 
 def _env() -> dict[str, str]:
