@@ -304,15 +304,32 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
         return out
 
 
+def _sum_over_ranks(values: torch.Tensor) -> torch.Tensor:
+    """The sum of a small tensor over the ranks, the same on every rank.
+
+    An all-gather and a local sum in rank order: on gloo over loopback an all-gather
+    of a few hundred numbers takes half the time of an all-reduce (about 1 ms against
+    2 ms on the 2-core machine), and a step makes two of these per batch-norm layer.
+    """
+    world = dist.get_world_size()
+    if world == 1:
+        return values
+    flat = values.reshape(-1).contiguous()
+    out = torch.empty(world * flat.numel(), dtype=values.dtype, device=values.device)
+    dist.all_gather_into_tensor(out, flat)  # gloo wants the output flat
+    return out.view(world, -1).sum(0).view(values.shape)
+
+
 class _SyncBatchNormFn(torch.autograd.Function):
     """Batch norm over the union of the ranks' batches, forward and backward by hand.
 
     Forward: each rank's mean and sum of squares about it (float32 sums: a float64
-    reduction over a CPU activation costs ten times more), and one all-reduce of the
+    reduction over a CPU activation costs ten times more), and one sum over the ranks
+    (:func:`_sum_over_ranks`) of the
     count, count x mean and squares + count x mean^2 in float64 give the union's mean
     and (biased) variance; ``y = (x - mean) / sqrt(var + eps) * w + b`` is one
     multiply-add on the locally centred input. Backward: the per-channel sums of
-    ``dy`` and ``dy (x - mean)`` are all-reduced (one call) and give the textbook
+    ``dy`` and ``dy (x - mean)`` are summed over the ranks (one call) and give the textbook
     batch-norm input gradient of the union; the weight and bias gradients are the
     rank's own (DistributedDataParallel averages them). A few passes over the
     activation each way, where composing the layer from autograd's elementwise
@@ -331,7 +348,7 @@ class _SyncBatchNormFn(torch.autograd.Function):
         sq_l = (centred * centred).sum(dims).double()
         n_l = torch.full((1,), count, dtype=torch.float64, device=x.device)
         stats = torch.cat([count * m64, sq_l + count * m64 * m64, n_l])
-        dist.all_reduce(stats)
+        stats = _sum_over_ranks(stats)
         n = stats[2 * c]
         mean = stats[:c] / n
         var = (stats[c : 2 * c] / n - mean * mean).clamp_min(0.0)
@@ -359,7 +376,7 @@ class _SyncBatchNormFn(torch.autograd.Function):
         grad_w = sum_dy_xmu * inv if weight is not None else None
         grad_b = sum_dy if ctx.has_bias else None
         total = torch.cat([sum_dy, sum_dy_xmu]).double()
-        dist.all_reduce(total)
+        total = _sum_over_ranks(total)
         n = ctx.n
         inv64 = inv.double()
         a = total[:c] / n  # mean of dy over the union
@@ -428,16 +445,18 @@ def revert_sync_batchnorm(module: nn.Module) -> nn.Module:
     return _swap_batchnorm(module, make)
 
 
-def wrap_model(model: nn.Module, device: torch.device) -> nn.Module:
+def wrap_model(model: nn.Module, device: torch.device, sync_bn: bool = True) -> nn.Module:
     """``model`` ready for a distributed step: synchronised batch norm inside DDP.
 
     In one process ``model`` itself is returned. Otherwise its batch-norm layers are
-    converted in place (:func:`convert_sync_batchnorm`) and it is wrapped in
+    converted in place (:func:`convert_sync_batchnorm`; not with ``sync_bn=False``,
+    each rank then normalises over its own batch) and it is wrapped in
     :class:`~torch.nn.parallel.DistributedDataParallel` (``device_ids`` set on CUDA);
     the wrapper's ``.module`` is ``model``.
     """
     if not info().active:
         return model
-    convert_sync_batchnorm(model, device)
+    if sync_bn:
+        convert_sync_batchnorm(model, device)
     ids = [device.index] if device.type == "cuda" and device.index is not None else None
     return nn.parallel.DistributedDataParallel(model, device_ids=ids)

@@ -6,7 +6,8 @@
   stage) in one process and under ``torchrun --standalone --nproc_per_node 2``
   (gloo on CPU), each process with one torch thread and the same per-rank batch,
   so the 2-process run does twice the work per step; frames/s = canvases trained
-  per second of the loop (process start and data preparation excluded).
+  per second of the loop (process start and data preparation excluded); with batch
+  norm synchronised over the ranks (the default) and per rank (``--local-bn``).
 - generate: ``rpose generate --workers 1`` and ``--workers 2`` (rendering and shard
   writing, the command's own clock).
 
@@ -48,7 +49,7 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _worker(quick: bool) -> None:
+def _worker(quick: bool, sync_bn: bool = True) -> None:
     """One rank's timed loop; rank 0 prints ``{"frames_per_s": ...}`` as JSON."""
     s = _settings(quick)
     cfg = TrainConfig(
@@ -58,6 +59,7 @@ def _worker(quick: bool) -> None:
         steps_per_epoch=s["steps"],
         canvas=s["canvas"],
         threads=1,
+        sync_bn=sync_bn,
     )
     samples = prepare_samples(simple_frames(16, ITOP_XTION, 1, seed=0), cfg.input_scale)
     where = info()
@@ -67,10 +69,15 @@ def _worker(quick: bool) -> None:
         print(json.dumps({"frames_per_s": frames / hist["seconds"][0]}))
 
 
-def train2d_throughput(processes: int, quick: bool = False) -> float:
-    """Canvases per second of the train2d loop with ``processes`` torchrun ranks."""
+def train2d_throughput(processes: int, quick: bool = False, sync_bn: bool = True) -> float:
+    """Canvases per second of the train2d loop with ``processes`` torchrun ranks.
+
+    ``sync_bn``: batch norm synchronised over the ranks (the default of ``rpose
+    train2d``) or per rank (``--local-bn``).
+    """
     cmd = [str(_TORCHRUN), "--standalone", "--nproc_per_node", str(processes)]
     cmd += ["-m", "rposelib.benchmarks.scaling", "worker", "quick" if quick else "full"]
+    cmd += ["sync" if sync_bn else "local"]
     res = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=900)
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith('{"frames_per_s"')]
     if res.returncode != 0 or not lines:
@@ -95,25 +102,33 @@ def generate_throughput(workers: int, quick: bool = False) -> float:
 
 def run(quick: bool = False) -> str:
     """The 2-process against 1-process table (Markdown)."""
-    t1, t2 = train2d_throughput(1, quick), train2d_throughput(2, quick)
+    t1 = train2d_throughput(1, quick)
+    t2 = train2d_throughput(2, quick)
+    t2_local = train2d_throughput(2, quick, sync_bn=False)
     g1, g2 = generate_throughput(1, quick), generate_throughput(2, quick)
     s = _settings(quick)
+    what = f"MPM 1 stage, canvas {s['canvas'][0]}x{s['canvas'][1]}, batch {s['batch']} per rank"
     rows = [
         "| work | 1 process | 2 processes | ratio |",
         "|---|---|---|---|",
-        f"| train2d (MPM 1 stage, canvas {s['canvas'][0]}x{s['canvas'][1]}, batch "
-        f"{s['batch']} per rank), frames/s | {t1:.1f} | {t2:.1f} | {t2 / t1:.2f}× |",
+        f"| train2d ({what}, batch norm synchronised), frames/s | {t1:.1f} | {t2:.1f} | "
+        f"{t2 / t1:.2f}× |",
+        f"| train2d ({what}, `--local-bn`), frames/s | {t1:.1f} | {t2_local:.1f} | "
+        f"{t2_local / t1:.2f}× |",
         f"| generate itop ({s['frames']} frames), frames/s | {g1:.2f} | {g2:.2f} | "
         f"{g2 / g1:.2f}× |",
     ]
     note = (
         f"\n{os.cpu_count()} CPU core(s) seen; one torch thread per process; "
-        "torchrun --standalone, gloo."
+        "torchrun --standalone, gloo. Synchronised batch norm makes two small collectives "
+        "per layer and step (the 1-stage MPM has 40 layers); `--local-bn` only DDP's "
+        "gradient buckets. generate: the workers render, the main process compresses and "
+        "writes the shards."
     )
     return "\n".join(rows) + note
 
 
-if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "worker":
-    _worker(sys.argv[2] == "quick")
+if __name__ == "__main__" and len(sys.argv) == 4 and sys.argv[1] == "worker":
+    _worker(sys.argv[2] == "quick", sync_bn=sys.argv[3] == "sync")
 elif __name__ == "__main__":
     print(run(quick="--quick" in sys.argv))

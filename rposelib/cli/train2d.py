@@ -78,6 +78,7 @@ def _cmd(args: argparse.Namespace) -> int:
         pos_weight=args.pos_weight,
         stop_after=args.stop_after,
         ema=args.ema,
+        sync_bn=not args.local_bn,
     )
     train_detector(
         cfg,
@@ -171,6 +172,13 @@ def register(subparsers: Any) -> None:
         default=0.0,
         help="decay of a moving average of the weights, e.g. 0.999 (0 = off); "
         "the model file then holds the average",
+    )
+    p.add_argument(
+        "--local-bn",
+        action="store_true",
+        help="under torchrun: batch norm over each rank's own batch (no per-layer "
+        "communication, so it scales further, but a step no longer equals one process "
+        "with the ranks' batches together); default: synchronised over the ranks",
     )
     p.add_argument(
         "--cache",

@@ -143,6 +143,7 @@ class TrainConfig:
     pos_weight: float = 1.0
     stop_after: int | None = None
     ema: float = 0.0
+    sync_bn: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -441,7 +442,7 @@ def train(
             avg.load_state_dict(ema_state)
         for p in avg.parameters():
             p.requires_grad_(False)
-    net = distributed.wrap_model(model, device)
+    net = distributed.wrap_model(model, device, sync_bn=cfg.sync_bn)
     stride = int(model.stride)
     n = len(train_samples)
     steps = math.ceil(n / (cfg.batch_size * world))
