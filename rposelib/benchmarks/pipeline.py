@@ -7,6 +7,9 @@ renders panoptic-like frames (Kinect v2, 512 x 424) with 1 to 8 people,
 runs the shipped pipeline (MPM + grouping + lifting/prior + R-Pose) on them
 frame by frame (batch 1, after a warm-up) and prints the time per stage.
 
+A third table runs the offline (batched) mode, 8 frames per call, against batch 1
+on the same frames: frames/s and the CPU cores it keeps busy.
+
 A second table puts every installed CNN backend (eager, channels-last,
 TorchScript, ONNX Runtime: :mod:`rposelib.pose2d.backends`) side by side on the
 speed targets' workloads: the whole pipeline at batch 1, one stream, flip test
@@ -30,8 +33,10 @@ import torch
 from rposelib.config import inference_threads
 from rposelib.experiments.costs import (
     backend_costs,
+    batched_costs,
     cost_per_people,
     format_backend_table,
+    format_batched_table,
     format_cost_table,
 )
 
@@ -47,6 +52,13 @@ def run(quick: bool = False) -> str:
         + format_backend_table(rows)
         + f"\nCPU, {threads} intra-op thread(s) (torch and ONNX Runtime), OMP_WAIT_POLICY "
         f"{wait}; medians of {5 if quick else 30} frames per row, backends interleaved.\n\n"
+    )
+    n_off = 16 if quick else 64
+    text += (
+        "Offline (batched) mode against batch 1, the default backend, flip test on\n\n"
+        + format_batched_table(batched_costs(frames=n_off, batch=8, threads=threads))
+        + f"\n{n_off} frames per row; CPU cores busy = process CPU time / wall time "
+        f"({os.cpu_count()} cores seen).\n\n"
     )
     counts = (1, 4) if quick else (1, 2, 3, 4, 5, 6, 7, 8)
     rows = cost_per_people(counts, frames_per_count=2 if quick else 8, threads=threads)

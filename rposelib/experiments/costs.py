@@ -29,6 +29,8 @@ __all__ = [
     "BACKEND_SETTINGS",
     "backend_costs",
     "format_backend_table",
+    "batched_costs",
+    "format_batched_table",
 ]
 
 #: The two workloads of the speed targets: (setting, people per frame, frames/s target).
@@ -230,6 +232,87 @@ def format_backend_table(rows: list[dict]) -> str:
         f"| {r['backend']} | {r['cnn']:.2f} | {r['grouping']:.2f} | {r['lifting']:.2f} "
         f"| {r['regressor']:.2f} | {r['total']:.2f} | {r['fps']:.1f} | {r['ratio']:.2f}x "
         f"| {r['target']:g} | {'yes' if r['fps'] >= r['target'] else 'no'} |\n"
+        for r in rows
+    )
+    return head + body
+
+
+@torch.inference_mode()
+def batched_costs(
+    settings: tuple[tuple[str, int, float], ...] = BACKEND_SETTINGS,
+    frames: int = 32,
+    batch: int = 8,
+    threads: int | None = None,
+    variant: str = "rpose",
+    seed: int = 12,
+) -> list[dict]:
+    """Offline throughput: the shipped pipeline on ``batch`` frames per call against 1.
+
+    The default backend (the fastest installed, :meth:`Pipeline.from_pretrained`),
+    flip test on. Both modes run the same frames in the same run, after a warm-up
+    call each. With ONNX Runtime a batch's CNN inputs (frames and mirrors) are cut
+    across single-threaded sessions that run at once (:mod:`rposelib.pose2d.backends`),
+    so the CNN, most of a frame's time, keeps every intra-op thread's core busy;
+    ``cores`` is the process CPU time over the wall time of the timed calls.
+
+    Returns:
+        One dict per (setting, mode): ``setting``, ``shape``, ``people``, ``batch``,
+        ``backend``, ``fps``, ``cores``, the ms per frame of every stage and ``total``,
+        ``people_found`` (per frame), and ``same`` (True when the batched mode found
+        the same people per frame as batch 1).
+    """
+    threads = int(threads or inference_threads())
+    torch.set_num_threads(threads)
+    rows = []
+    for setting, people, _target in settings:
+        pipe = Pipeline.from_pretrained(variant, setting)
+        fs = generate(setting, frames, seed, people=(people, people))
+        cam = fs[0].camera
+        depth = np.stack([f.depth for f in fs])
+        found: dict[int, list[int]] = {}
+        for b in (1, batch):
+            pipe.run(depth[:b], cam)  # warm-up: plans this batch's shapes
+            stage = dict.fromkeys(STAGES, 0.0)
+            counts: list[int] = []
+            w0, c0 = time.perf_counter(), time.process_time()
+            for s in range(0, frames, b):
+                res = pipe.run(depth[s : s + b], cam)
+                counts += [len(r.people) for r in res]
+                for k in STAGES:
+                    stage[k] += pipe.last_timings[k]
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            found[b] = counts
+            rows.append(
+                {
+                    "setting": setting,
+                    "shape": tuple(cam.shape),
+                    "people": people,
+                    "batch": b,
+                    "backend": pipe.detector.backend,
+                    "fps": frames / wall,
+                    "cores": cpu / wall,
+                    **{k: 1000 * v / frames for k, v in stage.items()},
+                    "total": 1000 * wall / frames,
+                    "people_found": float(np.mean(counts)),
+                    "same": True,
+                }
+            )
+        rows[-1]["same"] = found[batch] == found[1]
+    return rows
+
+
+def format_batched_table(rows: list[dict]) -> str:
+    """The rows of :func:`batched_costs` as a Markdown table."""
+    head = (
+        "| frames | people | backend | frames per call | CNN ms | grouping ms | "
+        "lifting+prior ms | regressor ms | ms per frame | frames/s | CPU cores busy | "
+        "same people as batch 1 |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {r['setting']} {r['shape'][1]}x{r['shape'][0]} | {r['people']} "
+        f"({r['people_found']:.1f} found) | {r['backend']} | {r['batch']} | {r['cnn']:.2f} "
+        f"| {r['grouping']:.2f} | {r['lifting']:.2f} | {r['regressor']:.2f} | {r['total']:.2f} "
+        f"| {r['fps']:.1f} | {r['cores']:.2f} | {'yes' if r['same'] else 'no'} |\n"
         for r in rows
     )
     return head + body
