@@ -274,3 +274,25 @@ def test_manifest_marks_incomplete_sets_and_resume(tmp_path, frames):
     paths[1].write_bytes(paths[1].read_bytes()[:-10])
     with pytest.raises(DataFormatError, match="bytes"):
         load_frames(out)
+
+
+def test_write_shards_with_a_pool_writes_the_same_files(tmp_path) -> None:
+    """A pool encodes the shards: same bytes, same manifest, in order; worker errors raise."""
+    import multiprocessing  # the pool of write_shards(pool=...)
+
+    from rposelib.synth import generate  # rendering: only this test and one above
+
+    frames = generate("itop", 7, seed=9)
+    write_shards(frames, tmp_path / "one", shard_size=3, meta={"m": 1})
+    ctx = multiprocessing.get_context(
+        "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    )
+    with ctx.Pool(2) as pool:
+        paths = write_shards(iter(frames), tmp_path / "two", shard_size=3, meta={"m": 1}, pool=pool)
+        assert [p.name for p in paths] == ["shard-00000.npz", "shard-00001.npz", "shard-00002.npz"]
+        for name in [p.name for p in paths] + ["shard-manifest.json"]:
+            assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+        bad = list(frames[:2]) + [generate("panoptic", 1, seed=1)[0]]  # a size change in a shard
+        with pytest.raises(ShapeError, match="frame 2"):
+            write_shards(bad, tmp_path / "bad", shard_size=3, pool=pool)
+    assert not shard_progress(tmp_path / "bad").complete

@@ -26,12 +26,15 @@ as it is.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import multiprocessing
 import os
 import sys
 import time
+from collections import deque
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -130,12 +133,15 @@ def _context() -> multiprocessing.context.BaseContext:
 
 
 def parallel_frames(
-    preset: str, n_frames: int, seed: int, workers: int, start: int = 0
+    preset: str, n_frames: int, seed: int, workers: int, start: int = 0, pool: Any = None
 ) -> Iterator[Frame]:
     """Frames ``start .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
 
     The same frames, in the same order, as :func:`rposelib.synth.generate.iter_frames`;
-    at most a few frames per worker are in flight, so memory stays small.
+    at most two frames per worker are rendered ahead of the consumer, so memory stays
+    small and work the consumer gives the same pool (``pool``: e.g. the shard
+    encoding of :func:`rposelib.datasets.shards.write_shards`) is not queued behind
+    the whole set.
     """
     check_generate_args(preset, n_frames, seed)
     start = int(start)
@@ -143,12 +149,21 @@ def parallel_frames(
         raise ValueRangeError(f"start must be in [0, {n_frames}], got {start}")
     if start == int(n_frames):
         return
-    if workers <= 1:
+    if workers <= 1 and pool is None:
         yield from iter_frames(preset, int(n_frames) - start, seed, start=start)
         return
     jobs = ((preset, int(seed), i) for i in range(start, int(n_frames)))
-    with _context().Pool(workers) as pool:
-        yield from pool.imap(_render, jobs, chunksize=1)
+    with contextlib.ExitStack() as stack:
+        if pool is None:
+            pool = stack.enter_context(_context().Pool(workers))
+        ahead: deque[Any] = deque(
+            pool.apply_async(_render, (j,)) for j in itertools.islice(jobs, 4 * workers)
+        )
+        while ahead:
+            frame = ahead.popleft().get()
+            for j in itertools.islice(jobs, 1):
+                ahead.append(pool.apply_async(_render, (j,)))
+            yield frame
 
 
 def run_generate(args: argparse.Namespace) -> int:
@@ -202,8 +217,13 @@ def run_generate(args: argparse.Namespace) -> int:
         frames = iter_sequence(args.preset, args.frames, args.seed, fps=fps)
         if start:
             frames = itertools.islice(frames, start, None)  # simulated from its start
+        pool = None
     else:
-        frames = parallel_frames(args.preset, args.frames, args.seed, workers, start=start)
+        # one pool renders the frames and encodes the shards (write_shards' pool)
+        pool = _context().Pool(workers) if workers > 1 else None
+        frames = parallel_frames(
+            args.preset, args.frames, args.seed, workers, start=start, pool=pool
+        )
     bar = tqdm(frames, total=args.frames, initial=start, desc=f"generate {args.preset}",
                unit="frame", disable=args.quiet)  # fmt: skip
     people = []
@@ -216,15 +236,20 @@ def run_generate(args: argparse.Namespace) -> int:
             yield f
 
     t0 = time.perf_counter()
-    paths = write_shards(
-        counted(),
-        args.out,
-        args.shard_size,
-        meta,
-        overwrite=args.overwrite,
-        compression=args.compression,
-        resume=resume,
-    )
+    try:
+        paths = write_shards(
+            counted(),
+            args.out,
+            args.shard_size,
+            meta,
+            overwrite=args.overwrite,
+            compression=args.compression,
+            resume=resume,
+            pool=pool,
+        )
+    finally:
+        if pool is not None:
+            pool.terminate()
     dt = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in paths)
     seen = f"{100 * np.mean(visible):.1f}% joints visible" if visible else "no new frames"

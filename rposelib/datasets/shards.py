@@ -56,7 +56,7 @@ import json
 import lzma
 import os
 import zipfile
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -400,6 +400,7 @@ def write_shards(
     overwrite: bool = False,
     compression: int = LZMA_PRESET,
     resume: bool = False,
+    pool: Any = None,
 ) -> list[Path]:
     """Write frames (any iterable, consumed lazily) to ``out_dir/<prefix>-00000.npz``, ...
 
@@ -421,6 +422,11 @@ def write_shards(
             and ``meta``: its finished shards are kept, shards it did not list are
             removed, and ``frames`` continue it. A complete set is returned as is
             (``frames`` is not consumed); no set at all starts a new one.
+        pool: a :class:`multiprocessing.pool.Pool` that encodes the shards
+            (:func:`write_shard`, the LZMA compression most of a shard's cost) while
+            this process gathers the next ones; the files are the same bytes, the
+            manifest still lists them in order and only once each is complete, and
+            at most two shards wait to be encoded at a time.
 
     Returns:
         The shard paths of the whole set, in order.
@@ -487,11 +493,27 @@ def write_shards(
     }
     _write_manifest(mpath, doc)
 
-    def flush(buf: list[Frame]) -> None:
-        name = out / f"{prefix}-{len(paths):05d}.npz"
-        paths.append(write_shard(buf, name, meta, compression=compression))
-        entries.append({"name": name.name, "frames": len(buf), "bytes": name.stat().st_size})
+    pending: deque[tuple[Path, int, Any]] = deque()  # shards being encoded by the pool
+
+    def listed(path: Path, n: int) -> None:
+        paths.append(path)
+        entries.append({"name": path.name, "frames": n, "bytes": path.stat().st_size})
         _write_manifest(mpath, doc)
+
+    def settle(wait: int) -> None:
+        """List the encoded shards in order; block until at most ``wait`` are pending."""
+        while pending and (len(pending) > wait or pending[0][2].ready()):
+            name, n, job = pending.popleft()
+            listed(job.get(), n)  # a worker's error is raised here
+
+    def flush(buf: list[Frame]) -> None:
+        name = out / f"{prefix}-{len(paths) + len(pending):05d}.npz"
+        if pool is None:
+            listed(write_shard(buf, name, meta, compression=compression), len(buf))
+            return
+        job = pool.apply_async(write_shard, (buf, name, meta), {"compression": compression})
+        pending.append((name, len(buf), job))
+        settle(wait=2)
 
     buf: list[Frame] = []
     for f in frames:
@@ -501,6 +523,7 @@ def write_shards(
             buf = []
     if buf:
         flush(buf)
+    settle(wait=0)
     if not paths:
         mpath.unlink()
         raise ValueRangeError(f"write_shards({out}): no frames to write")
