@@ -22,6 +22,7 @@ Under load a spinning thread steals the core its partner needs: measured on a
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -122,9 +123,32 @@ def spin_wait() -> bool:
     return os.environ.get("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY).strip().upper() == "ACTIVE"
 
 
+#: Set by :func:`set_default_wait_policy`: torch was imported before rposelib with no
+#: ``OMP_WAIT_POLICY`` in the environment, so its OpenMP threads spin after each op.
+_TORCH_SPINS: list[bool] = [False]
+
+
 def set_default_wait_policy() -> None:
     """Set ``OMP_WAIT_POLICY`` to :data:`DEFAULT_WAIT_POLICY` unless it is already set.
 
-    Called by ``import rposelib``; effective only before torch is imported.
+    Called by ``import rposelib``; effective only before torch is imported (when torch
+    came first, :func:`torch_threads_spin` says so).
     """
+    if "OMP_WAIT_POLICY" not in os.environ and "torch" in sys.modules:
+        _TORCH_SPINS[0] = True
     os.environ.setdefault("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY)
+
+
+def torch_threads_spin() -> bool:
+    """True when torch's OpenMP threads keep spinning after each op.
+
+    That is when torch was imported before rposelib without ``OMP_WAIT_POLICY`` set,
+    and torch runs more than one intra-op thread: the spinning threads then take the
+    cores from ONNX Runtime's sessions (measured: the shipped MPM's flip test at
+    320x240 took 10.7-13 ms instead of 7.2-7.4 ms per frame on the 2-core machine).
+    """
+    if not _TORCH_SPINS[0]:
+        return False
+    import torch  # already imported: the case this function is about
+
+    return torch.get_num_threads() > 1

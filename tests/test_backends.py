@@ -179,6 +179,26 @@ def test_import_sets_a_passive_wait_policy_unless_set():
     assert out.stdout.strip() == "ACTIVE"
 
 
+@needs_ort
+def test_onnx_warns_once_when_torch_came_first_with_spinning_threads():
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    run = (
+        "import warnings, numpy as np\n"
+        "warnings.simplefilter('always')\n"
+        "{first}\n"
+        "from rposelib.pose2d.detector import Detector\n"
+        "with warnings.catch_warnings(record=True) as w:\n"
+        "    warnings.simplefilter('always')\n"
+        "    Detector.from_checkpoint(backend='onnx').predict_maps(np.ones((1, 240, 320), 'f4'))\n"
+        "    Detector.from_checkpoint(backend='onnx').predict_maps(np.ones((1, 240, 320), 'f4'))\n"
+        "print(sum('OpenMP threads spin' in str(x.message) for x in w))"
+    )
+    for first, expected in (("import torch, rposelib", "1"), ("import rposelib, torch", "0")):
+        code = run.format(first=first)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+        assert out.stdout.strip() == expected, out.stderr[-2000:]
+
+
 def test_export_cache_key_changes_with_the_weights():
     a = build_model("mpm", seed=0, num_stages=1)
     b = build_model("mpm", seed=1, num_stages=1)

@@ -53,7 +53,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rposelib.config import inference_threads, spin_wait
+from rposelib.config import inference_threads, spin_wait, torch_threads_spin
 from rposelib.errors import ConfigError, RposeError
 from rposelib.pose2d.base import PoseCNN
 
@@ -368,6 +368,9 @@ def onnx_session_options(threads: int | None = None) -> Any:
     return so
 
 
+_SPIN_WARNED: list[bool] = []  # the spinning-threads warning is given once
+
+
 class _OnnxBackend(CNNBackend):
     """ONNX Runtime, with a batch of two or more split across single-threaded sessions.
 
@@ -388,6 +391,16 @@ class _OnnxBackend(CNNBackend):
     def __init__(self, model: PoseCNN, device: torch.device, threads: int | None = None) -> None:
         super().__init__(model, device)
         self._ort = _import_onnxruntime()
+        if torch_threads_spin() and not _SPIN_WARNED:
+            _SPIN_WARNED.append(True)
+            warnings.warn(
+                "torch was imported before rposelib with OMP_WAIT_POLICY unset, so torch's "
+                "OpenMP threads spin after each op and take the cores from ONNX Runtime "
+                "(the CNN can run 1.5-2x slower); import rposelib before torch, set "
+                "OMP_WAIT_POLICY=PASSIVE before starting Python, or torch.set_num_threads(1)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
         self._graph = _cached_onnx(model)
         self.threads = int(threads or inference_threads())
         self.session = self._session(self.threads)

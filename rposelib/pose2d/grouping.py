@@ -325,6 +325,32 @@ def score_limbs(
     return out
 
 
+#: score matrices up to this many cells are checked in Python (:func:`_small_match`)
+_SMALL_MATCH = 64
+
+
+def _small_match(s: np.ndarray, start_a: int, start_b: int) -> list[list[float]] | None:
+    """The accepted pairs ``[ia, ib, score]`` of a small score matrix with no shared peak.
+
+    None when two accepted pairs share a peak (the caller then solves the assignment).
+    The same pairs, in the same (row-major) order and the same floats as the numpy path;
+    for the one or two candidates per joint of a frame with one person, a dozen numpy
+    calls per limb cost more than the loop.
+    """
+    pairs = []
+    used_a: set[int] = set()
+    used_b: set[int] = set()
+    for r, row in enumerate(s.tolist()):
+        for c, v in enumerate(row):
+            if math.isfinite(v):
+                if r in used_a or c in used_b:
+                    return None
+                used_a.add(r)
+                used_b.add(c)
+                pairs.append([float(r + start_a), float(c + start_b), v])
+    return pairs
+
+
 def match_limbs(candidates: list[LimbCandidates], peaks: Peaks) -> list[LimbCandidates]:
     """Bipartite matching of each limb's candidates (in place; also returned).
 
@@ -335,11 +361,16 @@ def match_limbs(candidates: list[LimbCandidates], peaks: Peaks) -> list[LimbCand
     """
     for cand in candidates:
         s = cand.score
+        ja, jb = LIMBS[cand.limb]
+        if s.size <= _SMALL_MATCH:
+            pairs = _small_match(s, int(peaks.start[ja]), int(peaks.start[jb]))
+            if pairs is not None:
+                cand.matches = np.array(pairs, dtype=np.float64).reshape(-1, 3)
+                continue
         ok = np.isfinite(s)
         if not ok.any():
             cand.matches = np.zeros((0, 3))
             continue
-        ja, jb = LIMBS[cand.limb]
         if ok.sum(axis=0).max() <= 1 and ok.sum(axis=1).max() <= 1:
             rows, cols = np.nonzero(ok)
         else:
@@ -374,7 +405,7 @@ def assemble(
     alive: list[bool] = []
     for li in LIMB_ORDER:
         ja, jb = LIMBS[li]
-        for ia, ib, s in candidates[li].matches:
+        for ia, ib, s in candidates[li].matches.tolist():
             ia, ib = int(ia), int(ib)
             pa, pb = int(owner[ia]), int(owner[ib])
             if pa >= 0 and pb < 0:
