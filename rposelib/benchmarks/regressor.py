@@ -86,6 +86,39 @@ def _rates(fns: list, batch: int, seconds: float, repeats: int) -> list[float]:
     return best
 
 
+def paired_overhead(base, other, seconds: float = 2.0, block: int = 20) -> float:
+    """Median over alternating blocks of ``time(other) / time(base) - 1``.
+
+    ``block`` calls of one, then ``block`` of the other, again and again for about
+    ``seconds``: each ratio compares neighbouring blocks, so a drift of the machine's
+    speed (this shared 2-core machine drifts by tens of percent within minutes) cancels.
+    """
+    with torch.inference_mode():
+        for _ in range(3):
+            base()
+            other()
+        ratios = []
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end or len(ratios) < 5:
+            t0 = time.perf_counter()
+            for _ in range(block):
+                base()
+            t1 = time.perf_counter()
+            for _ in range(block):
+                other()
+            t2 = time.perf_counter()
+            ratios.append((t2 - t1) / max(t1 - t0, 1e-12))
+    return float(np.median(ratios)) - 1.0
+
+
+def _predict_overhead(width: int, seconds: float) -> float:
+    """:func:`paired_overhead` of ``PoseRegressor.predict`` over its bare forward, batch 1."""
+    model = build_regressor("rpose", width=width, seed=0, zero_init=False).eval()
+    x1 = torch.randn(1, NUM_JOINTS, 3)
+    z1, n1 = model.standardize(x1), x1.numpy()
+    return paired_overhead(lambda: model(z1), lambda: model.predict(n1), seconds)
+
+
 def _matmul_chain(fast, batch: int):
     """The bare ``addmm`` of every layer on preallocated outputs (nothing else)."""
     ws = [fast.w_in, *fast.hidden_w, fast.w_out]
@@ -268,9 +301,8 @@ def run(quick: bool = False) -> str:
         for width in (2048, 512):
             n = count_parameters(build_regressor("rpose", width=width))
             rows = speed_rows(width, quick)
-            rate = {r["model"]: r["b1"] for r in rows}
             if width == 2048:
-                overhead.append((threads, rate[FORWARD] / rate[PREDICT] - 1))
+                overhead.append((threads, _predict_overhead(width, 1.0 if quick else 3.0)))
             for r in rows:
                 if width == 2048 and r["model"] not in (FORWARD, PREDICT):
                     paper_b1.append((r["b1"], r["model"], threads))
@@ -291,7 +323,8 @@ def run(quick: bool = False) -> str:
     for threads, o in overhead:
         lines.append(
             f"`PoseRegressor.predict` at batch 1, paper size, {threads} thread(s): "
-            f"{100 * o:+.1f}% time over the bare forward; target <= "
+            f"{100 * o:+.1f}% time over the bare forward (median of alternating blocks of "
+            f"20 calls); target <= "
             f"{100 * TARGET_PREDICT_OVERHEAD:.0f}% "
             f"({'met' if o <= TARGET_PREDICT_OVERHEAD else 'NOT met'})."
         )

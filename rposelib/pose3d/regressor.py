@@ -45,6 +45,7 @@ The statistics live in the model's buffers and in the checkpoint's ``stats``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import numbers
@@ -349,7 +350,6 @@ class PoseRegressor(nn.Module):
             z = torch.cat([z, conf.to(z.dtype)[..., None]], dim=-1)
         return z
 
-    @torch.inference_mode()
     def predict(
         self,
         lifted: np.ndarray | torch.Tensor,
@@ -391,20 +391,39 @@ class PoseRegressor(nn.Module):
         was_training = self.training
         if was_training:
             self.eval()
-        # (de)standardisation in numpy on views of the buffers: each elementwise float32
-        # operation rounds as torch's does, at a fraction of a tiny tensor op's overhead
-        stats = [getattr(self, n).detach().cpu().numpy() for n in _STAT_BUFFERS]
+        stats = self._numpy_stats()
         try:
-            out = [
-                self._predict_chunk(
-                    x[s : s + batch_size], None if c is None else c[s : s + batch_size], stats
-                )
-                for s in range(0, x.shape[0], batch_size)
-            ]
+            with contextlib.ExitStack() as stack:
+                if not torch.is_inference_mode_enabled():
+                    stack.enter_context(torch.inference_mode())
+                if x.shape[0] <= batch_size:
+                    return self._predict_chunk(x, c, stats)
+                out = [
+                    self._predict_chunk(
+                        x[s : s + batch_size], None if c is None else c[s : s + batch_size], stats
+                    )
+                    for s in range(0, x.shape[0], batch_size)
+                ]
         finally:
             if was_training:
                 self.train()
-        return out[0] if len(out) == 1 else np.concatenate(out)
+        return np.concatenate(out)
+
+    def _numpy_stats(self) -> list[np.ndarray]:
+        """numpy views of the four standardisation buffers (cached while they stay put).
+
+        (De)standardising in numpy on views: each elementwise float32 operation rounds
+        as torch's does, at a fraction of a tiny tensor op's overhead; the views follow
+        in-place updates (:meth:`set_stats`, ``load_state_dict``), and a buffer moved or
+        replaced (``.to``, a new tensor) is seen by its data pointer and re-viewed.
+        """
+        bufs = [self._buffers[n] for n in _STAT_BUFFERS]
+        key = tuple((b.data_ptr(), b.device.type, b.dtype) for b in bufs)
+        cached = self.__dict__.get("_np_stats")
+        if cached is None or cached[0] != key:
+            cached = (key, [b.detach().cpu().numpy() for b in bufs])
+            self.__dict__["_np_stats"] = cached
+        return cached[1]
 
     def _predict_chunk(
         self, x: np.ndarray, c: np.ndarray | None, stats: list[np.ndarray]
