@@ -51,7 +51,8 @@ def run(quick: bool = False) -> str:
         "Every CNN backend, whole pipeline (R-Pose), batch 1, one stream, flip test on\n\n"
         + format_backend_table(rows)
         + f"\nCPU, {threads} intra-op thread(s) (torch and ONNX Runtime), OMP_WAIT_POLICY "
-        f"{wait}; medians of {5 if quick else 30} frames per row, backends interleaved.\n\n"
+        f"{wait}; medians of {5 if quick else 30} frames per row, the backends in turn on "
+        "blocks of 5 frames.\n\n"
     )
     n_off = 16 if quick else 64
     text += (

@@ -140,15 +140,18 @@ def backend_costs(
     variant: str = "rpose",
     seed: int = 11,
     progress: bool = False,
+    block: int = 5,
 ) -> list[dict]:
     """The whole pipeline at batch 1, one stream, flip test on, on every CNN backend.
 
     For each setting the shipped pipeline (:meth:`Pipeline.from_pretrained`) is
     rebuilt around a detector of each backend (same prior, regressor, lifting
-    options and person score); the frames are run one at a time, the backends in
-    turn on each frame (so that a drift of the machine's speed hits them alike),
-    after two warm-up frames each (TorchScript traces and ONNX Runtime plans a
-    new shape on its first call).
+    options and person score); the frames are run one at a time, in blocks of
+    ``block`` consecutive frames per backend, the backends in turn on each block
+    (so that a drift of the machine's speed hits them alike, while each backend
+    streams as it would alone: switching backends on every frame leaves the next
+    one's stages with cold caches), after two warm-up frames each (TorchScript
+    traces and ONNX Runtime plans a new shape on its first call).
 
     Args:
         backends: names (default: every one installed, eager first).
@@ -159,7 +162,8 @@ def backend_costs(
             :func:`rposelib.config.inference_threads`).
         variant: pipeline variant.
         seed: synthetic scene seed.
-        progress: a progress bar over the frames.
+        progress: a progress bar over the frame blocks.
+        block: consecutive frames per backend before the next backend's turn.
 
     Returns:
         One dict per (setting, backend): ``setting``, ``shape`` (H, W), ``people``,
@@ -192,13 +196,16 @@ def backend_costs(
                 pipe(f.depth, cam)
         times = {b: {k: [] for k in (*STAGES, "total")} for b in names}
         found = dict.fromkeys(names, 0)
-        for f in tqdm(fs[2:], desc=f"{setting} frames", disable=not progress, leave=False):
+        timed = fs[2:]
+        blocks = [timed[i : i + block] for i in range(0, len(timed), block)]
+        for chunk in tqdm(blocks, desc=f"{setting} frames", disable=not progress, leave=False):
             for b, pipe in pipes.items():
-                found[b] += len(pipe(f.depth, cam))
-                t = pipe.last_timings
-                for k in STAGES:
-                    times[b][k].append(1000 * t[k])
-                times[b]["total"].append(1000 * sum(t[k] for k in STAGES))
+                for f in chunk:
+                    found[b] += len(pipe(f.depth, cam))
+                    t = pipe.last_timings
+                    for k in STAGES:
+                        times[b][k].append(1000 * t[k])
+                    times[b]["total"].append(1000 * sum(t[k] for k in STAGES))
         eager_total = float(np.median(times[names[0]]["total"]))
         for b in names:
             ms = {k: float(np.median(v)) for k, v in times[b].items()}
