@@ -52,7 +52,7 @@ def run(quick: bool = False) -> str:
         + format_backend_table(rows)
         + f"\nCPU, {threads} intra-op thread(s) (torch and ONNX Runtime), OMP_WAIT_POLICY "
         f"{wait}; medians of {5 if quick else 30} frames per row, the backends in turn on "
-        "blocks of 5 frames.\n\n"
+        "blocks of 10 frames (each after one untimed frame).\n\n"
     )
     n_off = 16 if quick else 64
     text += (

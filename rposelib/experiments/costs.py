@@ -140,7 +140,7 @@ def backend_costs(
     variant: str = "rpose",
     seed: int = 11,
     progress: bool = False,
-    block: int = 5,
+    block: int = 10,
 ) -> list[dict]:
     """The whole pipeline at batch 1, one stream, flip test on, on every CNN backend.
 
@@ -149,9 +149,10 @@ def backend_costs(
     options and person score); the frames are run one at a time, in blocks of
     ``block`` consecutive frames per backend, the backends in turn on each block
     (so that a drift of the machine's speed hits them alike, while each backend
-    streams as it would alone: switching backends on every frame leaves the next
-    one's stages with cold caches), after two warm-up frames each (TorchScript
-    traces and ONNX Runtime plans a new shape on its first call).
+    streams as it would alone: switching backends on every frame, or an eager
+    block just before, leaves the next one's caches cold, so each block starts with
+    one untimed frame), after two warm-up frames each (TorchScript traces and ONNX
+    Runtime plans a new shape on its first call).
 
     Args:
         backends: names (default: every one installed, eager first).
@@ -200,6 +201,7 @@ def backend_costs(
         blocks = [timed[i : i + block] for i in range(0, len(timed), block)]
         for chunk in tqdm(blocks, desc=f"{setting} frames", disable=not progress, leave=False):
             for b, pipe in pipes.items():
+                pipe(chunk[0].depth, cam)  # untimed: the block starts warm, as a stream runs
                 for f in chunk:
                     found[b] += len(pipe(f.depth, cam))
                     t = pipe.last_timings
