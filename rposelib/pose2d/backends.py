@@ -369,6 +369,8 @@ def onnx_session_options(threads: int | None = None) -> Any:
 
 
 _SPIN_WARNED: list[bool] = []  # the spinning-threads warning is given once
+#: samples per ONNX Runtime call when a batch is split across sessions
+_PIECE = 2
 
 
 class _OnnxBackend(CNNBackend):
@@ -376,13 +378,14 @@ class _OnnxBackend(CNNBackend):
 
     One input (batch 1) runs on a session with ``threads`` intra-op threads. A
     larger batch (the frame and its mirror of the flip test, or an offline batch)
-    is cut into ``threads`` chunks that run at the same time, each on its own
-    session with one intra-op thread (ONNX Runtime releases the GIL while it
-    runs). On the 2-core CPU the MPM's small layers gain little from a second
-    intra-op thread (batch 1 at 176x132: 4.5 ms on 1 thread, 4.4 ms on 2), while
-    the two halves of a batch of 2 on two sessions take the time of one (flip
-    test: 4.3 ms against 7.8 ms for one 2-thread session); ``rpose bench
-    pipeline`` measures it. Each sample's maps are the same either way: the
+    is cut into pieces of at most two samples dealt round-robin to ``threads``
+    sessions with one intra-op thread each, which run at the same time (ONNX
+    Runtime releases the GIL while it runs). On the 2-core CPU the MPM's small
+    layers gain little from a second intra-op thread (batch 1 at 176x132: 4.5 ms
+    on 1 thread, 4.4 ms on 2), while the two halves of a batch of 2 on two
+    sessions take the time of one (flip test: 4.3 ms against 7.8 ms for one
+    2-thread session); ``rpose bench pipeline`` measures it. Each sample's maps
+    are the same either way: the
     graph treats the samples of a batch independently.
     """
 
@@ -425,11 +428,20 @@ class _OnnxBackend(CNNBackend):
             self._split = [self._session(1) for _ in range(self.threads)]
             self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rpose-onnx")
         assert self._pool is not None
-        chunks = np.array_split(x, parts)
-        later = [
-            self._pool.submit(self._run, self._split[i], c) for i, c in enumerate(chunks[1:], 1)
-        ]
-        outs = [self._run(self._split[0], chunks[0])] + [f.result() for f in later]
+        # pieces of at most _PIECE samples, dealt round-robin: a session runs its pieces
+        # one after the other (a large batch per call is slower per sample once its
+        # activations outgrow the cache: 512x424 frames, 8 per call, 21 ms a frame
+        # against 14 ms for the flip pair alone)
+        size = min(_PIECE, -(-len(x) // parts))  # every session gets a piece
+        pieces = [x[i : i + size] for i in range(0, len(x), size)]
+        lanes = [pieces[k::parts] for k in range(parts)]
+
+        def lane(k: int) -> list[tuple[np.ndarray, np.ndarray]]:
+            return [self._run(self._split[k], piece) for piece in lanes[k]]
+
+        later = [self._pool.submit(lane, k) for k in range(1, parts)]
+        done = [lane(0)] + [f.result() for f in later]
+        outs = [done[i % parts][i // parts] for i in range(len(pieces))]
         return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
 
 
