@@ -302,7 +302,7 @@ def run(quick: bool = False) -> str:
             n = count_parameters(build_regressor("rpose", width=width))
             rows = speed_rows(width, quick)
             if width == 2048:
-                overhead.append((threads, _predict_overhead(width, 1.0 if quick else 3.0)))
+                overhead.append((threads, _predict_overhead(width, 1.0 if quick else 10.0)))
             for r in rows:
                 if width == 2048 and r["model"] not in (FORWARD, PREDICT):
                     paper_b1.append((r["b1"], r["model"], threads))

@@ -45,7 +45,6 @@ The statistics live in the model's buffers and in the checkpoint's ``stats``.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 import numbers
@@ -393,21 +392,28 @@ class PoseRegressor(nn.Module):
             self.eval()
         stats = self._numpy_stats()
         try:
-            with contextlib.ExitStack() as stack:
-                if not torch.is_inference_mode_enabled():
-                    stack.enter_context(torch.inference_mode())
-                if x.shape[0] <= batch_size:
-                    return self._predict_chunk(x, c, stats)
-                out = [
-                    self._predict_chunk(
-                        x[s : s + batch_size], None if c is None else c[s : s + batch_size], stats
-                    )
-                    for s in range(0, x.shape[0], batch_size)
-                ]
+            if torch.is_inference_mode_enabled():
+                return self._predict_all(x, c, stats, batch_size)
+            with torch.inference_mode():
+                return self._predict_all(x, c, stats, batch_size)
         finally:
             if was_training:
                 self.train()
-        return np.concatenate(out)
+
+    def _predict_all(
+        self, x: np.ndarray, c: np.ndarray | None, stats: list[np.ndarray], batch_size: int
+    ) -> np.ndarray:
+        """:meth:`predict` after its checks, ``batch_size`` poses per pass."""
+        if x.shape[0] <= batch_size:
+            return self._predict_chunk(x, c, stats)
+        return np.concatenate(
+            [
+                self._predict_chunk(
+                    x[s : s + batch_size], None if c is None else c[s : s + batch_size], stats
+                )
+                for s in range(0, x.shape[0], batch_size)
+            ]
+        )
 
     def _numpy_stats(self) -> list[np.ndarray]:
         """numpy views of the four standardisation buffers (cached while they stay put).
@@ -417,13 +423,19 @@ class PoseRegressor(nn.Module):
         in-place updates (:meth:`set_stats`, ``load_state_dict``), and a buffer moved or
         replaced (``.to``, a new tensor) is seen by its data pointer and re-viewed.
         """
-        bufs = [self._buffers[n] for n in _STAT_BUFFERS]
-        key = tuple((b.data_ptr(), b.device.type, b.dtype) for b in bufs)
+        b = self._buffers
         cached = self.__dict__.get("_np_stats")
-        if cached is None or cached[0] != key:
-            cached = (key, [b.detach().cpu().numpy() for b in bufs])
-            self.__dict__["_np_stats"] = cached
-        return cached[1]
+        if cached is not None:
+            tensors, ptrs, arrays = cached
+            # the same tensor objects (held here, so ids are not reused) at the same memory
+            if all(b[n] is t for n, t in zip(_STAT_BUFFERS, tensors, strict=True)) and ptrs == [
+                t.data_ptr() for t in tensors
+            ]:
+                return arrays
+        tensors = [b[n] for n in _STAT_BUFFERS]
+        arrays = [t.detach().cpu().numpy() for t in tensors]
+        self.__dict__["_np_stats"] = (tensors, [t.data_ptr() for t in tensors], arrays)
+        return arrays
 
     def _predict_chunk(
         self, x: np.ndarray, c: np.ndarray | None, stats: list[np.ndarray]
