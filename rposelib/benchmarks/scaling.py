@@ -122,8 +122,8 @@ def run(quick: bool = False) -> str:
         f"\n{os.cpu_count()} CPU core(s) seen; one torch thread per process; "
         "torchrun --standalone, gloo. Synchronised batch norm makes two small collectives "
         "per layer and step (the 1-stage MPM has 40 layers); `--local-bn` only DDP's "
-        "gradient buckets. generate: the workers render, the main process compresses and "
-        "writes the shards."
+        "gradient buckets. generate: the workers render the frames and compress the shards, "
+        "the main process orders them and writes the manifest."
     )
     return "\n".join(rows) + note
 
