@@ -18,7 +18,8 @@ synchronised over the ranks (:func:`convert_sync_batchnorm`) so that one step of
 ``W`` ranks with ``b`` canvases each equals one step of one process with ``W·b``
 canvases. On CUDA that is :class:`torch.nn.SyncBatchNorm`; PyTorch's layer refuses
 CPU tensors, so on CPU (gloo) :class:`SyncBatchNorm` computes the same batch
-statistics and gradients with its own forward and backward (one all-reduce each).
+statistics and gradients with its own forward and backward (one sum over the ranks
+each).
 """
 
 from __future__ import annotations
@@ -266,15 +267,12 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
 
     What :class:`torch.nn.SyncBatchNorm` does on GPUs (which refuses CPU tensors):
     in training mode with an initialised process group the batch statistics are
-    those of the union of every rank's batch, a two-pass mean and (biased) variance
-    from PyTorch's differentiable all-reduce, so the backward pass carries every
-    rank's gradient through the shared statistics (each rank's mean and sum of squares
-    in float32, combined in float64 by one all-reduce per layer, the normalisation
-    one multiply-add: on a CPU the layer costs less than a plain batch norm, where a
-    float64 reduction over the activations made it the largest share of a step);
-    running statistics are updated
-    with the unbiased variance, as :class:`torch.nn.BatchNorm2d` does. In eval mode
-    and without a process group it is plain batch norm. Any input ``(B, C, ...)``.
+    the (biased) mean and variance of the union of every rank's batch, and the
+    backward pass carries every rank's gradient through them
+    (:class:`_SyncBatchNormFn`, about the cost of a plain batch norm); running
+    statistics are updated with the unbiased variance, as
+    :class:`torch.nn.BatchNorm2d` does. In eval mode and without a process group it
+    is plain batch norm. Any input ``(B, C, ...)``.
     """
 
     def _check_input_dim(self, input: torch.Tensor) -> None:  # noqa: A002 (torch's name)
@@ -325,13 +323,13 @@ class _SyncBatchNormFn(torch.autograd.Function):
 
     Forward: each rank's mean and sum of squares about it (float32 sums: a float64
     reduction over a CPU activation costs ten times more), and one sum over the ranks
-    (:func:`_sum_over_ranks`) of the
-    count, count x mean and squares + count x mean^2 in float64 give the union's mean
-    and (biased) variance; ``y = (x - mean) / sqrt(var + eps) * w + b`` is one
-    multiply-add on the locally centred input. Backward: the per-channel sums of
-    ``dy`` and ``dy (x - mean)`` are summed over the ranks (one call) and give the textbook
-    batch-norm input gradient of the union; the weight and bias gradients are the
-    rank's own (DistributedDataParallel averages them). A few passes over the
+    (:func:`_sum_over_ranks`) of the count, count x mean and squares + count x mean^2
+    in float64 give the union's mean and (biased) variance; ``y = (x - mean) /
+    sqrt(var + eps) * w + b`` is one multiply-add on the locally centred input.
+    Backward: the per-channel sums of ``dy`` and ``dy (x - mean)``, summed over the
+    ranks (one call), give the textbook batch-norm input gradient of the union; the
+    weight and bias gradients are the rank's own (DistributedDataParallel averages
+    them). A few passes over the
     activation each way, where composing the layer from autograd's elementwise
     operations took some twenty-five.
     """

@@ -138,7 +138,7 @@ def parallel_frames(
     """Frames ``start .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
 
     The same frames, in the same order, as :func:`rposelib.synth.generate.iter_frames`;
-    at most two frames per worker are rendered ahead of the consumer, so memory stays
+    at most four frames per worker are rendered ahead of the consumer, so memory stays
     small and work the consumer gives the same pool (``pool``: e.g. the shard
     encoding of :func:`rposelib.datasets.shards.write_shards`) is not queued behind
     the whole set.
@@ -161,8 +161,9 @@ def parallel_frames(
         )
         while ahead:
             frame = ahead.popleft().get()
-            for j in itertools.islice(jobs, 1):
-                ahead.append(pool.apply_async(_render, (j,)))
+            job = next(jobs, None)
+            if job is not None:
+                ahead.append(pool.apply_async(_render, (job,)))
             yield frame
 
 

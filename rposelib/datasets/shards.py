@@ -493,7 +493,7 @@ def write_shards(
     }
     _write_manifest(mpath, doc)
 
-    pending: deque[tuple[Path, int, Any]] = deque()  # shards being encoded by the pool
+    pending: deque[tuple[int, Any]] = deque()  # (frames, job) of shards the pool encodes
 
     def listed(path: Path, n: int) -> None:
         paths.append(path)
@@ -502,8 +502,8 @@ def write_shards(
 
     def settle(wait: int) -> None:
         """List the encoded shards in order; block until at most ``wait`` are pending."""
-        while pending and (len(pending) > wait or pending[0][2].ready()):
-            name, n, job = pending.popleft()
+        while pending and (len(pending) > wait or pending[0][1].ready()):
+            n, job = pending.popleft()
             listed(job.get(), n)  # a worker's error is raised here
 
     def flush(buf: list[Frame]) -> None:
@@ -512,7 +512,7 @@ def write_shards(
             listed(write_shard(buf, name, meta, compression=compression), len(buf))
             return
         job = pool.apply_async(write_shard, (buf, name, meta), {"compression": compression})
-        pending.append((name, len(buf), job))
+        pending.append((len(buf), job))
         settle(wait=2)
 
     buf: list[Frame] = []

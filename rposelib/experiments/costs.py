@@ -228,6 +228,19 @@ def backend_costs(
     return rows
 
 
+def _row_start(r: dict) -> str:
+    """The cells a row of either table starts with: frames, people (found), backend."""
+    return (
+        f"| {r['setting']} {r['shape'][1]}x{r['shape'][0]} | {r['people']} "
+        f"({r['found']:.1f} found) | {r['backend']} "
+    )
+
+
+def _stage_cells(r: dict) -> str:
+    """The per-stage milliseconds of a row: CNN, grouping, lifting+prior, regressor."""
+    return " | ".join(f"{r[k]:.2f}" for k in STAGES)
+
+
 def format_backend_table(rows: list[dict]) -> str:
     """The rows of :func:`backend_costs` as a Markdown table (ratio: to the first backend)."""
     head = (
@@ -236,11 +249,8 @@ def format_backend_table(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
-        f"| {r['setting']} {r['shape'][1]}x{r['shape'][0]} "
-        f"| {r['people']} ({r['found']:.1f} found) "
-        f"| {r['backend']} | {r['cnn']:.2f} | {r['grouping']:.2f} | {r['lifting']:.2f} "
-        f"| {r['regressor']:.2f} | {r['total']:.2f} | {r['fps']:.1f} | {r['ratio']:.2f}x "
-        f"| {r['target']:g} | {'yes' if r['fps'] >= r['target'] else 'no'} |\n"
+        f"{_row_start(r)}| {_stage_cells(r)} | {r['total']:.2f} | {r['fps']:.1f} "
+        f"| {r['ratio']:.2f}x | {r['target']:g} | {'yes' if r['fps'] >= r['target'] else 'no'} |\n"
         for r in rows
     )
     return head + body
@@ -267,7 +277,7 @@ def batched_costs(
     Returns:
         One dict per (setting, mode): ``setting``, ``shape``, ``people``, ``batch``,
         ``backend``, ``fps``, ``cores``, the ms per frame of every stage and ``total``,
-        ``people_found`` (per frame), and ``same`` (True when the batched mode found
+        ``found`` (people per frame), and ``same`` (True when the batched mode found
         the same people per frame as batch 1).
     """
     threads = int(threads or inference_threads())
@@ -302,7 +312,7 @@ def batched_costs(
                     "cores": cpu / wall,
                     **{k: 1000 * v / frames for k, v in stage.items()},
                     "total": 1000 * wall / frames,
-                    "people_found": float(np.mean(counts)),
+                    "found": float(np.mean(counts)),
                     "same": True,
                 }
             )
@@ -318,9 +328,7 @@ def format_batched_table(rows: list[dict]) -> str:
         "same people as batch 1 |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
-        f"| {r['setting']} {r['shape'][1]}x{r['shape'][0]} | {r['people']} "
-        f"({r['people_found']:.1f} found) | {r['backend']} | {r['batch']} | {r['cnn']:.2f} "
-        f"| {r['grouping']:.2f} | {r['lifting']:.2f} | {r['regressor']:.2f} | {r['total']:.2f} "
+        f"{_row_start(r)}| {r['batch']} | {_stage_cells(r)} | {r['total']:.2f} "
         f"| {r['fps']:.1f} | {r['cores']:.2f} | {'yes' if r['same'] else 'no'} |\n"
         for r in rows
     )

@@ -385,8 +385,7 @@ class _OnnxBackend(CNNBackend):
     on 1 thread, 4.4 ms on 2), while the two halves of a batch of 2 on two
     sessions take the time of one (flip test: 4.3 ms against 7.8 ms for one
     2-thread session); ``rpose bench pipeline`` measures it. Each sample's maps
-    are the same either way: the
-    graph treats the samples of a batch independently.
+    are the same either way: the graph treats the samples of a batch independently.
     """
 
     name = "onnx"

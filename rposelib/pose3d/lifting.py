@@ -501,8 +501,8 @@ def lift(
     )
 
 
-#: keypoint dtypes the compiled kernel takes (float32 depth only: its window sums are
-#: exact in float64 in any order, so the loop and numpy's pairwise sum agree)
+#: keypoint dtypes the compiled kernel takes; it takes float32 depth only (its window sums
+#: are exact in float64 in any order, so the loop and numpy's pairwise sum agree)
 _KERNEL_UV = (np.dtype(np.float32), np.dtype(np.float64))
 #: ``RPOSE_NUMBA=0`` keeps lifting on the vectorised numpy path
 NUMBA_ENV = "RPOSE_NUMBA"
