@@ -64,6 +64,7 @@ from rposelib.skeleton import (
     L_HIP,
     L_KNEE,
     L_SHOULDER,
+    LIMBS,
     NECK,
     NUM_JOINTS,
     R_FOOT,
@@ -110,7 +111,7 @@ BACKGROUND_KEYS: tuple[str, ...] = ("band_zero", "beyond_4p5", "flying", "bg_p5_
 #: Sensor names of :class:`ReferenceFrame`.
 SENSORS: tuple[str, ...] = ("xtion", "kinect_v1", "kinect_v2")
 
-# -- silhouette parameters (STATS.md) ----------------------------------------------------
+# -- silhouette parameters ---------------------------------------------------------------
 #: Neighbours join the region when their depths differ by less than this + GROW_REL * z (metres).
 GROW_ABS_M = 0.04
 GROW_REL = 0.01
@@ -126,6 +127,12 @@ SEED_FRONT_M = 0.35
 SEED_BEHIND_M = 0.10
 #: Without 3D joints, seeds farther than this from the median seed depth are dropped.
 SEED_SPREAD_M = 0.6
+#: Skeleton gate: a pixel joins only when its 3D point lies within this distance of the
+#: person's skeleton (bones between the seeded joints, each pushed SKELETON_DEPTH_M behind
+#: its seed's surface depth), so a door or table that touches the person in depth through
+#: mixed edge pixels does not leak in; loose coats, skirts and carried things stay within it.
+SKELETON_GATE_M = 0.40
+SKELETON_DEPTH_M = 0.10
 #: Floor plane test: points within this distance of a floor plane never join the silhouette.
 FLOOR_TOL_M = 0.03
 #: A floor candidate plane's normal must be within this angle of the camera's y axis.
@@ -190,11 +197,12 @@ def _seeds(
     occluder); without, seeds far from the median seed depth are dropped.
 
     Returns:
-        rows, cols: (S,) int64 seed pixels; z: (S,) float64 their depths, metres.
+        rows, cols: (S,) int64 seed pixels; z: (S,) float64 their depths, metres;
+        joints: (S,) int64 the joint each seed belongs to.
     """
     h, w = depth.shape
     r = SEED_RADIUS_PX
-    rows, cols, zs = [], [], []
+    rows, cols, zs, ids = [], [], [], []
     for j in range(NUM_JOINTS):
         if not np.all(np.isfinite(uv[j])):
             continue
@@ -219,11 +227,54 @@ def _seeds(
         rows.append(vv)
         cols.append(uu)
         zs.append(z)
+        ids.append(j)
     rows_a, cols_a, z_a = np.array(rows, np.int64), np.array(cols, np.int64), np.array(zs)
+    ids_a = np.array(ids, np.int64)
     if joints3d is None and len(z_a):
         keep = np.abs(z_a - np.median(z_a)) <= SEED_SPREAD_M
-        rows_a, cols_a, z_a = rows_a[keep], cols_a[keep], z_a[keep]
-    return rows_a, cols_a, z_a
+        rows_a, cols_a, z_a, ids_a = rows_a[keep], cols_a[keep], z_a[keep], ids_a[keep]
+    return rows_a, cols_a, z_a, ids_a
+
+
+def _skeleton_distance(
+    points: np.ndarray, uv: np.ndarray, joints: np.ndarray, zs: np.ndarray, camera: Camera
+) -> np.ndarray:
+    """Distance (m) of each 3D point to the person's skeleton seen from its seeds.
+
+    The skeleton is the same on every kind of frame: each seeded joint is
+    back-projected from its 2D position at its seed's surface depth plus
+    :data:`SKELETON_DEPTH_M` (from the body's surface to the bone), and the
+    bones of :data:`rposelib.skeleton.LIMBS` join the joints seeded at both ends
+    (a joint without a seeded neighbour counts as a point).
+
+    Args:
+        points: (..., 3) float64 metres, camera frame.
+        uv: (15, 2) joint pixels; joints: (S,) seeded joint ids; zs: (S,) their depths, metres.
+        camera: intrinsics.
+
+    Returns:
+        (...) float64 metres.
+    """
+    centre = np.full((NUM_JOINTS, 3), np.nan)
+    z = zs + SKELETON_DEPTH_M
+    centre[joints, 0] = (uv[joints, 0] - camera.cx) / camera.fx * z
+    centre[joints, 1] = (uv[joints, 1] - camera.cy) / camera.fy * z
+    centre[joints, 2] = z
+    seeded = np.zeros(NUM_JOINTS, dtype=bool)
+    seeded[joints] = True
+    segs = [(a, b) for a, b in LIMBS if seeded[a] and seeded[b]]
+    lone = [j for j in joints if not any(j in ab for ab in segs)]
+    segs += [(j, j) for j in lone]
+    a = centre[[p for p, _ in segs]]
+    ab = centre[[q for _, q in segs]] - a
+    flat = points.reshape(-1, 3)
+    best = np.full(len(flat), np.inf)
+    for k in range(len(segs)):
+        rel = flat - a[k]
+        den = float(ab[k] @ ab[k])
+        t = np.clip(rel @ ab[k] / den, 0.0, 1.0) if den > 1e-12 else np.zeros(len(flat))
+        np.minimum(best, np.linalg.norm(rel - t[:, None] * ab[k], axis=1), out=best)
+    return best.reshape(points.shape[:-1])
 
 
 def _person_box(
@@ -333,7 +384,7 @@ def is_background_removed(
     boxes = []
     for a, b in zip(j2, j3, strict=True):
         uv = _check_joints2d(a)
-        _, _, zs = _seeds(d, uv, _check_joints3d(b))
+        _, _, zs, _ = _seeds(d, uv, _check_joints3d(b))
         if len(zs):
             boxes.append(_person_box(uv, camera, float(np.median(zs)), d.shape))
     return _few_valid_outside(d > 0, boxes)
@@ -357,7 +408,10 @@ def person_silhouette(
     25 cm (metric, at the person's median seed depth) on each side and cut 8 cm
     below the lowest foot joint; pixels on a floor-like plane found by RANSAC
     in the lower part of the box (normal within 40 degrees of the camera's y
-    axis) never join, so a floor that touches the feet does not leak in; then
+    axis) never join, so a floor that touches the feet does not leak in; nor do
+    pixels farther than 40 cm from the person's skeleton (its seeded joints,
+    back-projected 10 cm behind their surface, joined by the bones), so that a
+    door or table bridged to the person by mixed edge pixels stays out; then
     holes filled (``scipy.ndimage.binary_fill_holes``), so that zero pixels
     enclosed by the body count as silhouette.
 
@@ -382,7 +436,7 @@ def person_silhouette(
     j3 = _check_joints3d(joints3d)
     h, w = d.shape
     out = np.zeros((h, w), dtype=bool)
-    rows, cols, zs = _seeds(d, uv, j3)
+    rows, cols, zs, seeded = _seeds(d, uv, j3)
     if len(rows) == 0:
         return out
     z_person = float(np.median(zs))
@@ -411,6 +465,7 @@ def person_silhouette(
         from_row = int(0.65 * bh)
     floor = _floor_mask(pts, bvalid, from_row)
     grow = bvalid if floor is None else bvalid & ~floor
+    grow &= _skeleton_distance(pts, uv, seeded, zs, camera) < SKELETON_GATE_M
     # seeds that sit on the floor plane still seed (they are the feet's soles)
     grow[rows - v0, cols - u0] = bvalid[rows - v0, cols - u0]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import Any
 
 import numpy as np
 
@@ -377,15 +378,52 @@ def box_meshes(
     return cam.reshape(-1, 3).astype(np.float32), tris, refl
 
 
+#: ``RPOSE_NUMBA=0`` casts the realistic world's meshes with Embree instead of drawing
+#: them with the compiled rasterizer (the same depths to float32 rounding)
+NUMBA_ENV = "RPOSE_NUMBA"
+_RASTER: list[Any] = []  # [rasterize or None], filled on first use
+
+
+def _rasterizer() -> Any:
+    """:func:`rposelib.synth._raster.rasterize`, or None without numba or with ``RPOSE_NUMBA=0``."""
+    if os.environ.get(NUMBA_ENV, "1").strip() == "0":
+        return None
+    if not _RASTER:
+        try:
+            from rposelib.synth._raster import rasterize  # optional: the numba extra
+        except ImportError:
+            rasterize = None
+        _RASTER.append(rasterize)
+    return _RASTER[0]
+
+
+def _cover_boxes(camera: Camera, box_vertices: np.ndarray, cover: np.ndarray) -> None:
+    """Mark in ``cover`` the image windows of boxes (8 corners each; all when one is close)."""
+    for corners in np.asarray(box_vertices, dtype=np.float64).reshape(-1, 8, 3):
+        if np.all(corners[:, 2] <= 0):
+            continue
+        if np.any(corners[:, 2] <= 0.05):
+            cover[:] = True
+            return
+        uv = corners[:, :2] / corners[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+        window = _window(camera, uv)
+        if window is not None:
+            v0, v1, u0, u1 = window
+            cover[v0:v1, u0:u1] = True
+
+
 def render_people(
     camera: Camera,
     meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     solids: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cast the people's meshes (and the furniture's) of a realistic frame, with Embree.
+    """Draw the people's meshes (and the furniture's) of a realistic frame.
 
-    Only the pixels inside the projected bounding rectangles of the people and
-    of the solids' boxes are cast.
+    With numba, the triangles are drawn into a z-buffer by the compiled
+    rasterizer of :mod:`rposelib.synth._raster`; without it (or with
+    ``RPOSE_NUMBA=0``) rays are cast with Embree through the pixels inside the
+    projected bounding rectangles of the people and of the solids' boxes. Both
+    give the depth of the nearest surface along each pixel's ray.
 
     Args:
         camera: intrinsics.
@@ -406,22 +444,14 @@ def render_people(
     has_solids = solids is not None and len(solids[1]) > 0
     if not meshes and not has_solids:
         return depth, owner, refl
-    cover = np.zeros((H, W), dtype=bool)
+    raster = _rasterizer()
+    cover = None if raster is not None else np.zeros((H, W), dtype=bool)
     verts, tris, tri_owner, tri_refl = [], [], [], []
     offset = 0
     if has_solids:
         sv, st, sr = solids
-        for corners in np.asarray(sv, dtype=np.float64).reshape(-1, 8, 3):  # each box's window
-            if np.all(corners[:, 2] <= 0):
-                continue
-            if np.any(corners[:, 2] <= 0.05):
-                cover[:] = True
-                break
-            uv = corners[:, :2] / corners[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-            window = _window(camera, uv)
-            if window is not None:
-                v0, v1, u0, u1 = window
-                cover[v0:v1, u0:u1] = True
+        if cover is not None:
+            _cover_boxes(camera, sv, cover)
         verts.append(np.asarray(sv, dtype=np.float32))
         tris.append(np.asarray(st, dtype=np.int64))
         tri_owner.append(np.full(len(st), -1, dtype=np.int16))
@@ -432,26 +462,45 @@ def render_people(
         front = v[:, 2] > 1e-3
         if not front.any():
             continue
-        uv = v[front, :2] / v[front, 2:3] * np.float32([camera.fx, camera.fy]) + np.float32(
-            [camera.cx, camera.cy]
-        )
-        window = _window(camera, uv)
-        if window is not None:
-            v0, v1, u0, u1 = window
-            cover[v0:v1, u0:u1] = True
+        if cover is not None:
+            uv = v[front, :2] / v[front, 2:3] * np.float32([camera.fx, camera.fy]) + np.float32(
+                [camera.cx, camera.cy]
+            )
+            window = _window(camera, uv)
+            if window is not None:
+                v0, v1, u0, u1 = window
+                cover[v0:v1, u0:u1] = True
         verts.append(v)
         tris.append(np.asarray(t, dtype=np.int64) + offset)
         tri_owner.append(np.full(len(t), p, dtype=np.int16))
         tri_refl.append(np.asarray(r, dtype=np.float32))
         offset += len(v)
+    if not verts:
+        return depth, owner, refl
+    all_tris = np.concatenate(tris)
+    if raster is not None:
+        raster(
+            np.ascontiguousarray(np.concatenate(verts)),
+            np.ascontiguousarray(all_tris),
+            np.concatenate(tri_owner),
+            np.concatenate(tri_refl),
+            float(camera.fx),
+            float(camera.fy),
+            float(camera.cx),
+            float(camera.cy),
+            depth,
+            owner,
+            refl,
+        )
+        return depth, owner, refl
     idx = np.flatnonzero(cover)
-    if idx.size == 0 or not verts:
+    if idx.size == 0:
         return depth, owner, refl
     rays = camera_rays(camera).reshape(-1, 6)[idx]
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3c.Tensor.from_numpy(np.ascontiguousarray(np.concatenate(verts))),
-        o3c.Tensor.from_numpy(np.ascontiguousarray(np.concatenate(tris), dtype=np.uint32)),
+        o3c.Tensor.from_numpy(np.ascontiguousarray(all_tris, dtype=np.uint32)),
     )
     ans = scene.cast_rays(o3c.Tensor.from_numpy(rays))
     t_hit = ans["t_hit"].numpy()

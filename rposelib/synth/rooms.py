@@ -266,7 +266,7 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     if cropped:
         # the image's bottom edge meets the person 0.15-0.5 m above the floor:
         # the feet or the shins leave the image
-        dist = u(1.7, 2.8)
+        dist = u(2.0, 2.8)
         h = u(0.9, 1.6)
         cut = u(0.15, 0.5)
         half_fov = np.arctan2(preset.camera.height - preset.camera.cy, preset.camera.fy)
@@ -278,8 +278,9 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     R, C = camera_pose(h, tilt)
     x = u(-0.3, 0.3) * dist / 3.0
     # the back wall: real ITOP rooms end within the Xtion's 4.24 m range (their
-    # 95th depth percentile is about 4.1 m), at least 0.4 m behind the person
-    back = max(dist + u(0.4, 0.8), u(3.2, 4.05))
+    # 95th depth percentile is about 4.1 m), at least 0.4 m behind the person and
+    # no farther than 4.1 m, so that it does not dissolve into range-end dropouts
+    back = min(max(dist + u(0.4, 0.7), u(3.2, 4.05)), 4.1)
     left, right = -u(1.5, 3.5), u(1.5, 3.5)
     ceiling = u(2.5, 3.2)
     planes = [

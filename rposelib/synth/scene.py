@@ -118,7 +118,7 @@ PRESETS: dict[str, ScenePreset] = {
         ITOP_XTION,
         None,
         (1, 1),
-        (2.0, 3.6),
+        (2.4, 3.4),
         _ITOP_ACTIONS,
         world=2,
         setting="itop",
