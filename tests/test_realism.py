@@ -106,6 +106,25 @@ def test_occluded_joint_does_not_seed_its_occluder():
     assert sil[R0:R1, C0:C1].all()
 
 
+def test_silhouette_does_not_leak_along_mixed_pixels_into_a_door(monkeypatch):
+    # a door 0.6 m behind the person, joined to it by a ramp of mixed pixels in 3 cm steps
+    # (each under the 4 cm + 1% growth step): the skeleton gate keeps the door out
+    d = _box_frame()
+    ramp = np.linspace(Z_PERSON, Z_PERSON + 0.6, 21)[1:]
+    d[R0:R1, C1 : C1 + 20] = ramp[None, :]
+    d[R0:R1, C1 + 20 : C1 + 90] = Z_PERSON + 0.6
+    sil = person_silhouette(d, CAM, _joints_in_box())
+    # (a few rows of this noiseless L-shaped scene form a level plane with the ramp, which
+    # the floor test takes out; only the door matters here)
+    assert sil[R0:R1, C0:C1].mean() > 0.9
+    assert not (sil & (d > Z_PERSON + 0.45)).any()
+    import rposelib.synth.realism as realism  # the module, to lift the gate
+
+    monkeypatch.setattr(realism, "SKELETON_GATE_M", np.inf)
+    leaky = person_silhouette(d, CAM, _joints_in_box())
+    assert (leaky & (d > Z_PERSON + 0.45)).sum() > 500
+
+
 def test_silhouette_without_seeds_is_empty():
     d = np.zeros(CAM.shape, np.float32)
     assert not person_silhouette(d, CAM, _joints_in_box()).any()

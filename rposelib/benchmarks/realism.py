@@ -64,8 +64,9 @@ os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 DEFAULT_REAL = reference_dir()
 #: Seed of the synthetic streams measured.
 SEED = 0
-#: Frames per synthetic preset, by image size (default run, --quick).
-FRAMES = {"xtion": (40, 8), "kinect_v2": (20, 4)}
+#: Frames per synthetic preset, by image size (default run, --quick); only frontal people
+#: count for widths, so the default run measures 120 ITOP-like frames to have enough of them.
+FRAMES = {"xtion": (120, 8), "kinect_v2": (40, 4)}
 #: UTD-MHAD frames (default run, --quick).
 UTD_FRAMES = (40, 12)
 #: A detection seeds a silhouette only with at least this many detected joints (the CNN's

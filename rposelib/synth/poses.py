@@ -45,6 +45,7 @@ ACTIONS: tuple[str, ...] = (
     "kicking",
     "arms_crossed",
     "talking",
+    "arms_out",
 )
 
 #: Anatomical limits (degrees) that every sampled angle is clipped to.
@@ -201,6 +202,16 @@ def _sample_one(rng: np.random.Generator, action: str) -> dict:
                 "elbow": _u(rng, 50, 110),
             }
         body["head_yaw"] = _u(rng, -40, 40)
+    elif action == "arms_out":
+        # both arms held out from the body, as in ITOP's recordings (both real reference
+        # frames show it): abducted in the frontal plane, elbows nearly straight
+        for k in (0, 1):
+            arms[k] = {
+                "sh_flex": _u(rng, -10, 30),
+                "sh_abd": _u(rng, 30, 90),
+                "sh_introt": _u(rng, -20, 20),
+                "elbow": _u(rng, 0, 35),
+            }
     else:  # pragma: no cover - guarded by sample_pose_params
         raise ConfigError(f"unknown action {action!r}; expected one of {ACTIONS}")
     if rng.random() < 0.5:  # mirror: the acting side becomes the left one

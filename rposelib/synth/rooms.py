@@ -371,13 +371,14 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
     u = rng.uniform
     device = _device(preset, rng)
     removed = rng.random() < dict(preset.background_removed).get(device, 0.0)
-    radius = u(2.7, 3.0)
-    centre_h = u(0.8, 1.2)
-    h = u(1.3, 2.3)
+    radius = u(2.75, 2.95)
+    centre_h = u(1.3, 1.6)  # the studio: a 5.5-5.9 m sphere, its floor 1.3-1.6 m below the centre
+    # the Kinects of the Panoptic Studio look across the dome from about 1 m up, nearly
+    # level: the floor planes of the real reference frames put node 2 at 1.05-1.06 m with
+    # 2-3 degrees of downward tilt, and about a third of their pixels lie beyond 4.5 m
+    h = u(0.9, 1.5)
     horiz = np.sqrt(radius**2 - (h - centre_h) ** 2) - u(0.15, 0.35)
-    # aimed at 1.3 m above the dome centre's floor (the Kinects of the Panoptic Studio look
-    # across the dome: about a third of their pixels lie beyond 4.5 m)
-    tilt = float(np.rad2deg(np.arctan2(h - 1.3, horiz)) + u(-3.0, 3.0))
+    tilt = float(np.rad2deg(np.arctan2(h - u(0.8, 1.2), horiz)) + u(-2.0, 2.0))
     R, C = camera_pose(h, tilt)
     centre = np.array([0.0, centre_h, -horiz])
     planes = [_plane_to_camera([0, 1, 0], 0.0, R, C)]

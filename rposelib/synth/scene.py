@@ -94,6 +94,8 @@ _ITOP_ACTIONS = {
     "arms_crossed": 0.7,
     "talking": 1.0,
 }
+#: The realistic ITOP-like world adds arms held out, frequent in ITOP's own recordings.
+_ITOP_V2_ACTIONS = {**_ITOP_ACTIONS, "arms_out": 3.0}
 _PANOPTIC_ACTIONS = {
     "standing": 1.5,
     "walking": 1.0,
@@ -119,7 +121,7 @@ PRESETS: dict[str, ScenePreset] = {
         None,
         (1, 1),
         (2.4, 3.4),
-        _ITOP_ACTIONS,
+        _ITOP_V2_ACTIONS,
         world=2,
         setting="itop",
         devices=(("xtion", 0.75), ("kinect_v1", 0.25)),
