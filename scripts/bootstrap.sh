@@ -8,9 +8,9 @@
 # - then rposelib itself, editable, with the dev extra (jupyter, nbval, pytest,
 #   hypothesis, ruff), the realsense extra (pyrealsense2, for recordings) and
 #   the onnx extra (onnxruntime + onnx: the fastest CPU backend of the 2D CNN)
-#   and the numba extra (the compiled lifting kernel); where a wheel of one of
+#   and the numba extra (the compiled lifting kernel and synthetic rasterizer); where a wheel of one of
 #   those does not exist, without it (its tests then skip, Detector backend
-#   "auto" falls back to TorchScript, lifting to its numpy path).
+#   "auto" falls back to TorchScript, lifting to its numpy path, rendering to Embree).
 # A stamp file makes a second call cheap: it reinstalls only when
 # pyproject.toml changed.
 set -euo pipefail

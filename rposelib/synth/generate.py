@@ -308,7 +308,7 @@ def _make_realistic(
         yaws = np.concatenate([yaws, [y for _, y, _ in seats]])
         refl = np.concatenate([refl, rng.uniform(0.1, 0.5, size=len(seats))])
     clock("scene+pose+mesh")
-    # planes and spheres analytically; furniture and people in one Embree scene
+    # planes and spheres analytically; furniture and people drawn together (render_people)
     empty = np.zeros((0, 2, 3))
     bg, bg_refl = render_surroundings(
         cam,

@@ -1,10 +1,14 @@
 """Ray casting of synthetic scenes.
 
-People are triangle meshes (see :func:`rposelib.synth.body.primitive_mesh`) cast
-with Open3D's ``RaycastingScene`` (Embree), only over the image window their
-meshes project to. The surroundings (planes, boxes, the dome sphere) are cast
-analytically in numpy over the whole image. The two are merged per pixel by
-the nearest hit.
+First world: people are triangle meshes (see
+:func:`rposelib.synth.body.primitive_mesh`) cast with Open3D's
+``RaycastingScene`` (Embree), only over the image window their meshes project
+to. Realistic world (:func:`render_people`): the people's and the furniture's
+meshes are drawn into a z-buffer by the compiled rasterizer of
+:mod:`rposelib.synth._raster` when numba is installed (Embree otherwise; both
+give the nearest surface along each pixel's ray). The surroundings (planes,
+boxes, the dome sphere) are cast analytically in numpy over the whole image.
+The two are merged per pixel by the nearest hit.
 
 Depth here is the ``z`` coordinate in the camera frame (rays are
 ``((u - cx)/fx, (v - cy)/fy, 1)``, so the ray parameter equals ``z``).

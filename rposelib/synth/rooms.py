@@ -14,18 +14,23 @@ Ranges (metres, degrees) and where they come from:
 * **ITOP-like rooms** (the real ITOP frames in ``../shared/real`` and the ITOP
   paper's description of its recording: an Asus Xtion on a tripod in offices
   and living rooms): the camera 0.7-2.1 m high and aimed at the person's body
-  with +-5 degrees of error; the person 2.0-3.6 m away (1.7-2.8 m in the
+  with +-5 degrees of error; the person 2.4-3.4 m away (2.0-2.8 m in the
   cropped framings, where the camera is tilted so that the image's bottom edge
   meets the person 0.15-0.5 m above the floor); furniture 1-4 m from the
   camera, beside the person and, in a third of the frames, between the camera
   and the person (a desk or a chair hiding the legs); the back wall 3.2-4.05 m
-  from the camera and at least 0.4 m behind the person, mostly within the
-  Xtion's 4.24 m range (the real ITOP frames' 95th depth percentile is 4.1 m).
+  from the camera, at least 0.4 m behind the person and never beyond 4.1 m,
+  within the Xtion's 4.24 m range (the real ITOP frames' 95th depth percentile
+  is 4.1 m; a wall at the range's end dissolves into dropouts all around the
+  person, which the real frames do not show).
 * **Panoptic-like dome** (the CMU Panoptic Studio: a geodesic dome of 5.49 m
-  diameter whose panels hold cameras and speakers): a sphere of radius 2.7-3.0 m
-  cut by the floor, the Kinect v2 on its wall 1.3-2.3 m high looking across
-  the dome; in half of the frames a few props (chairs, tables, boxes) that the
-  Panoptic sequences bring in.
+  diameter whose panels hold cameras and speakers): a sphere of radius
+  2.75-2.95 m whose centre is 1.3-1.6 m above the floor, the Kinect v2 on its
+  wall 0.9-1.5 m high, nearly level (aimed 0.8-1.2 m high across the dome,
+  +-2 degrees): the floor planes of the two real Panoptic frames put their
+  Kinect at 1.05 m with 2-3 degrees of downward tilt, and a third of their
+  pixels lie beyond 4.5 m. In half of the frames a few props (chairs, tables,
+  boxes) that the Panoptic sequences bring in.
 * **Reflectance** (near-infrared albedo, for the time-of-flight dropouts and the
   structured-light pattern's contrast): painted walls and the dome's panels 0.5-0.85, floors
   0.2-0.6, wood 0.2-0.6, fabric 0.1-0.5, black monitors and metal 0.03-0.12.
