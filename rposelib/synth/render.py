@@ -271,9 +271,8 @@ def render_surroundings(
         cand = (xs * np.float32(nx / dist))[None, :] + (
             ys * np.float32(ny / dist) + np.float32(nz / dist)
         )[:, None]
-        better = cand > inv
-        inv[better] = cand[better]
-        refl[better] = r
+        np.copyto(refl, np.float32(r), where=cand > inv)
+        np.maximum(inv, cand, out=inv)
     with np.errstate(divide="ignore"):
         out = np.where(inv > 0, np.float32(1.0) / inv, np.float32(np.inf)).astype(np.float32)
     refl[~np.isfinite(out)] = 0.0
@@ -286,8 +285,8 @@ def render_surroundings(
         t = (b + np.sqrt(np.maximum(b * b - a * c, np.float32(0.0)))) / a
         t = np.where(t > 0, t, np.float32(np.inf))
         better = t < out
-        out[better] = t[better]
-        refl[better] = r
+        np.copyto(out, t, where=better)
+        np.copyto(refl, np.float32(r), where=better)
     R = np.asarray(rotation, dtype=np.float64)
     C = np.asarray(cam_pos, dtype=np.float64)
     for (lo, hi), centre, yaw, r in zip(
