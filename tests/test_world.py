@@ -19,7 +19,7 @@ from rposelib.synth.labels import (
 from rposelib.synth.poses import ACTIONS, forward_kinematics, sample_pose_params
 from rposelib.synth.render import render_background, render_surroundings
 from rposelib.synth.rooms import FURNITURE, furniture_boxes, sample_room
-from rposelib.synth.scene import camera_pose, sample_scene
+from rposelib.synth.scene import PRESETS, camera_pose, sample_scene
 
 # -- oriented boxes and reflectance ---------------------------------------------------------------
 
@@ -291,3 +291,12 @@ def test_the_pair_cache_key_covers_the_generator_and_the_lifting() -> None:
     needed = {"synth/generate.py", "synth/avatar.py", "pose3d/lifting.py", "pose3d/people.py"}
     assert needed <= names
     assert all(p.is_file() for p in pairs.fingerprint_files())
+
+
+def test_arms_out_is_drawn_only_in_the_realistic_itop_world():
+    assert PRESETS["itop_v2"].action_weights["arms_out"] > 0
+    for name in ("itop", "panoptic", "panoptic_v2"):  # the first world stays as it was
+        assert PRESETS[name].action_weights.get("arms_out", 0.0) == 0.0
+    p = sample_pose_params(np.random.default_rng(0), ["arms_out"] * 20)
+    assert (p["sh_abd"] >= 30).all() and (p["sh_abd"] <= 90).all()
+    assert (p["elbow"] <= 35).all()
