@@ -89,3 +89,29 @@ def test_max_gap_argument_and_recorded_lift_options() -> None:
     assert lift_options_of({"rpose": same, "creg": full}) == LiftOptions()
     with pytest.raises(ConfigError, match="different options"):
         lift_options_of({"rpose": same, "creg": {}})
+
+
+def test_train3d_lifts_with_the_prior_it_is_given(tmp_path) -> None:
+    from rposelib.config import DATA_DIR  # only this test reads the shipped priors
+    from rposelib.experiments.regressors import train_synthetic_regressors  # trains (smoke)
+    from rposelib.pose3d.pairs import prior_fingerprint  # the pair cache's own key
+
+    args = _parser().parse_args(["train3d", "--prior", str(DATA_DIR / "prior/panoptic_synth.npz")])
+    given = LimbPrior.load(args.prior)
+    assert prior_fingerprint(given) != prior_fingerprint(
+        LimbPrior.load(DATA_DIR / "prior/itop_synth.npz")
+    )
+    train_synthetic_regressors(
+        ["rpose"],
+        preset="itop",
+        keypoints="gt",
+        prior=args.prior,
+        n_train=20,
+        smoke=True,
+        cache=tmp_path / "pairs",
+        out=tmp_path / "out",
+    )
+    used = LimbPrior.load(tmp_path / "out" / "prior.npz")
+    assert prior_fingerprint(used) == prior_fingerprint(given)
+    with pytest.raises(SystemExit):  # argparse refuses a prior file that is not there
+        _parser().parse_args(["train3d", "--prior", str(tmp_path / "missing.npz")])

@@ -27,6 +27,7 @@ from rposelib.cli.args import (
     add_data_arguments,
     device,
     existing_dir,
+    existing_file,
     float_in,
     frame_spec,
     int_in,
@@ -111,6 +112,7 @@ def _cmd(args: argparse.Namespace) -> int:
         keypoints=args.keypoints,
         detector=args.detector,
         lift_options=args.max_gap,
+        prior=args.prior,
         cache=args.cache,
         out=args.out,
         resume=not args.no_resume,
@@ -214,4 +216,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "lose a lot on a busy machine; 0 = torch's default)",
     )
     add_data_arguments(p)
+    p.add_argument(
+        "--prior",
+        type=existing_file,
+        default=None,
+        help="limb prior (.npz) to lift and fill the pairs with (default: the shipped "
+        "data/prior/<preset>_synth.npz, else one fitted on the preset's labels); e.g. the "
+        "ITOP-anatomy data/prior/panoptic_synth.npz for panoptic_v2, whose labels follow "
+        "Panoptic's definitions while the detector's landmarks follow ITOP's",
+    )
     p.set_defaults(func=_cmd)

@@ -118,6 +118,7 @@ def train_synthetic_regressors(
     keypoints: str = "auto",
     detector: str | None = None,
     lift_options: LiftOptions | None = None,
+    prior: str | Path | None = None,
     cache: str | Path = BUILD_DIR / "pairs",
     out: str | Path = DEFAULT_OUT,
     resume: bool = True,
@@ -138,6 +139,8 @@ def train_synthetic_regressors(
         keypoints: 2D source, ``"auto"``, ``"detector"`` or ``"gt"``.
         detector: a 2D detector checkpoint (default: the shipped one).
         lift_options: how to lift (None = ``LiftOptions()``).
+        prior: limb prior file (``.npz``) the pairs are lifted and filled with (None = the
+            shipped ``data/prior/<preset>_synth.npz``, else one fitted on the preset's labels).
         cache: pair cache folder.
         out: checkpoint folder.
         resume: continue from checkpoints already in ``out``.
@@ -170,7 +173,15 @@ def train_synthetic_regressors(
         )
         with distributed.main_first():  # rank 0 makes and caches the pairs, the others read them
             exp = prepare_synth_experiment(
-                preset, n_train, n_val, n_test, seed, source, cache, lift_options=lift_options
+                preset,
+                n_train,
+                n_val,
+                n_test,
+                seed,
+                source,
+                cache,
+                lift_options=lift_options,
+                prior=None if prior is None else LimbPrior.load(prior),
             )
         distributed.main_print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
         out = Path(out)
