@@ -4,8 +4,10 @@ Prints a table of frames per second per preset (wall clock and process CPU
 time) and where the time goes, for every preset (the first world and the
 realistic ``*_v2`` one). The CPU figure counts every thread of the process, so
 it is a fair view of the cost on a shared machine; the wall figure is what a
-user waits. Targets (issues 2 and 15): >= 100 ITOP-like and >= 30
-Panoptic-like frames/s on a 2-core CPU.
+user waits for one process, and the "2 processes" column is what ``rpose generate
+--workers 2`` makes on such a CPU (frames sent back to the main process).
+Targets (issues 2 and 15): >= 100 ITOP-like and >= 30 Panoptic-like frames/s on
+a 2-core CPU.
 
 Usage::
 
@@ -15,9 +17,11 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import time
 
+from rposelib.frames import Frame
 from rposelib.synth import PRESETS, make_frame
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
@@ -50,10 +54,32 @@ def _measure(preset: str, n: int, seed: int = 1) -> dict:
     return {"n": n, "wall": wall, "cpu": cpu, "stages": stages, "people": people, "pool": pool}
 
 
+def _render(job: tuple[str, int, int]) -> Frame:
+    preset, seed, i = job
+    return make_frame(preset, seed, i)
+
+
+def _measure_parallel(preset: str, n: int, workers: int, seed: int = 1) -> float:
+    """Frames/s of ``workers`` processes on the frames :func:`_measure` just timed.
+
+    What ``rpose generate --workers`` does (a pool of processes, each frame sent back
+    to the main one). Where ``fork`` exists the pool is forked after :func:`_measure`
+    ran in this process, so its workers start with the body pool built, as the
+    workers of a long ``rpose generate`` run soon are.
+    """
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    with multiprocessing.get_context(method).Pool(workers) as pool:
+        pool.map(_render, [(preset, seed + 1, i) for i in range(2 * workers)])  # start up
+        t0 = time.perf_counter()
+        done = sum(1 for _ in pool.imap(_render, [(preset, seed, i) for i in range(n)], 2))
+        return done / (time.perf_counter() - t0)
+
+
 def run(quick: bool = False) -> str:
     """Measure both presets and return the table as text."""
     n = {"itop": 60, "panoptic": 30} if quick else {"itop": 400, "panoptic": 150}
     settings = {name: pre.setting for name, pre in PRESETS.items()}
+    workers = min(2, os.cpu_count() or 1)  # the CPU the targets are set for has 2 cores
     try:
         load = "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
     except OSError:  # pragma: no cover
@@ -62,18 +88,20 @@ def run(quick: bool = False) -> str:
         f"rposelib.synth generator speed ({os.cpu_count()} CPUs, {load}; "
         "stage times are wall ms per frame)",
         "",
-        "| preset | frames | people/frame | wall frames/s | CPU frames/s | target | "
+        "| preset | frames | people/frame | wall frames/s | CPU frames/s | "
+        f"{workers} processes frames/s | target | "
         "scene+pose+mesh | background | raycast people | merge+visibility | sensor model | "
         "pool s |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for preset, setting in settings.items():
         r = _measure(preset, n[setting])
+        par = _measure_parallel(preset, n[setting], workers) if workers > 1 else float("nan")
         st = {k: 1000 * v / r["n"] for k, v in r["stages"].items()}
         ms = st.get
         lines.append(
             f"| {preset} | {r['n']} | {r['people'] / r['n']:.1f} | {r['n'] / r['wall']:.1f} | "
-            f"{r['n'] / r['cpu']:.1f} | {TARGETS[setting]:.0f} | "
+            f"{r['n'] / r['cpu']:.1f} | {par:.1f} | {TARGETS[setting]:.0f} | "
             f"{ms('scene+pose+mesh', 0.0):.2f} | "
             f"{ms('background', 0.0):.2f} | {ms('raycast people', 0.0):.2f} | "
             f"{ms('merge+visibility', 0.0):.2f} | {ms('sensor model', 0.0):.2f} | "
