@@ -115,3 +115,11 @@ def test_train3d_lifts_with_the_prior_it_is_given(tmp_path) -> None:
     assert prior_fingerprint(used) == prior_fingerprint(given)
     with pytest.raises(SystemExit):  # argparse refuses a prior file that is not there
         _parser().parse_args(["train3d", "--prior", str(tmp_path / "missing.npz")])
+
+
+def test_evaluate_a_realistic_preset_with_the_shipped_regressors_of_its_setting(tmp_path) -> None:
+    from rposelib.experiments.regressors import evaluate_regressors  # evaluates (tiny set)
+
+    text = evaluate_regressors(preset="panoptic_v2", keypoints="gt", tiny=True, cache=tmp_path)
+    assert "embedded tiny panoptic_v2_test" not in text
+    assert "panoptic_test" in text and "data/regressor" in text

@@ -54,6 +54,7 @@ from rposelib.pose3d.train import (
     variant_tables,
     with_overrides,
 )
+from rposelib.synth import get_preset
 
 __all__ = [
     "DEFAULT_OUT",
@@ -238,7 +239,8 @@ def evaluate_regressors(
             (default ``build/regressor`` if it has them, else the shipped
             ``data/regressor/<preset>_<variant>.pt``).
         setting: checkpoint prefix (``compact``, ``paper``).
-        preset: ``"itop"`` or ``"panoptic"``.
+        preset: a synthetic preset (``"itop"``, ``"panoptic"``, ``"panoptic_v2"``, ...); its
+            setting names the shipped files, prior and tiny test set used by default.
         seed: seed of the synthetic test stream (as in training).
         keypoints, detector: the 2D source (``"auto"`` = the one the models were trained with).
         n_test: synthetic test frames.
@@ -247,23 +249,24 @@ def evaluate_regressors(
         max_frames: limit of ITOP frames.
         cache: pair cache folder.
     """
+    kind = get_preset(preset).setting  # "itop" / "panoptic": the shipped files' prefix
     if checkpoints:
         folder = Path(checkpoints)
     elif any(DEFAULT_OUT.glob(f"{setting}-*.pt")):
         folder = DEFAULT_OUT
     else:
-        folder, setting = SHIPPED_DIR, preset
+        folder, setting = SHIPPED_DIR, kind
     models, infos = load_variants(folder, setting)
     if not models:
-        models, infos = load_variants(folder, preset)
+        models, infos = load_variants(folder, kind)
     if not models:
         raise ConfigError(
-            f"no {setting}-<variant>.pt / {preset}_<variant>.pt regressor checkpoints in "
+            f"no {setting}-<variant>.pt / {kind}_<variant>.pt regressor checkpoints in "
             f"{folder}; train them with `rpose train3d`"
         )
     prior_path = folder / "prior.npz"
     if not prior_path.is_file():
-        prior_path = DATA_DIR / "prior" / f"{preset}_synth.npz"
+        prior_path = DATA_DIR / "prior" / f"{kind}_synth.npz"
     prior = LimbPrior.load(prior_path)
     if keypoints == "auto" and not detector:
         # the 2D source the models were trained with
@@ -279,8 +282,8 @@ def evaluate_regressors(
             frames = [ds[i] for i in range(n)]
             title = f"ITOP side test ({n} frames) from {itop}"
         else:
-            frames = load_tiny("itop_test" if preset == "itop" else "panoptic_test")
-            title = f"embedded tiny {preset}_test ({len(frames)} frames)"
+            frames = load_tiny(f"{kind}_test")
+            title = f"embedded tiny {kind}_test ({len(frames)} frames)"
         key = {
             "frames": frames_fingerprint(frames),
             "source": source.config(),
