@@ -1,0 +1,155 @@
+"""3D limb lengths of the people found on the real reference frames (issues 15 and 16).
+
+The unlabelled real ITOP (Xtion) and CMU Panoptic (Kinect v2) frames of
+``../shared/real/`` have no 3D labels, but their people's limb lengths are known
+on average: a pipeline whose skeletons come out with the wrong lengths there
+misreads real depth (or follows another dataset's joint definitions). For each
+model set and setting this prints the mean length per limb family of the people
+R-Pose accepts, against the setting's reference:
+
+* ITOP frames: ITOP's mean limb lengths (:data:`rposelib.skeleton.ITOP_MEAN_LIMB_LENGTHS`);
+* Panoptic frames: the official Residual Pose prior fitted on real Panoptic poses
+  (:data:`rposelib.synth.labels.PANOPTIC_LABEL_LIMB_LENGTHS`), whose joints follow
+  Panoptic's definitions (BodyCenter torso, ear-midpoint head).
+
+and the mean absolute relative error over the eight families. Model sets are
+``[LABEL=]DETECTOR[,REGRESSOR_DIR]`` (``shipped`` = the shipped detector; a folder
+of ``rpose train3d`` checkpoints or of shipped ones), each given for one setting.
+
+Usage::
+
+    .venv/bin/python -m rposelib.benchmarks.real_limbs [--real DIR] \\
+        [--itop MODELS ...] [--panoptic MODELS ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from rposelib.config import DATA_DIR
+from rposelib.errors import ConfigError
+from rposelib.experiments.real import ModelSet, model_pipelines, parse_models
+from rposelib.pipeline import default_person_score
+from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
+from rposelib.skeleton import ITOP_MEAN_LIMB_LENGTHS, NUM_LIMBS, limb_family, limb_lengths
+from rposelib.synth.labels import PANOPTIC_LABEL_LIMB_LENGTHS
+from rposelib.synth.realism import load_reference_frames, reference_dir
+
+os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
+
+__all__ = ["REFERENCE_LENGTHS", "family_lengths", "run"]
+
+#: Reference mean limb length (metres) per family, by setting.
+REFERENCE_LENGTHS: dict[str, dict[str, float]] = {
+    "itop": dict(ITOP_MEAN_LIMB_LENGTHS),
+    "panoptic": dict(PANOPTIC_LABEL_LIMB_LENGTHS),
+}
+#: Which real sensor group each setting's frames come from.
+SENSOR_OF = {"itop": "xtion", "panoptic": "kinect_v2"}
+FAMILIES: tuple[str, ...] = tuple(ITOP_MEAN_LIMB_LENGTHS)
+
+
+def family_lengths(people: Sequence[np.ndarray]) -> dict[str, float]:
+    """Mean length (metres) per limb family over people (15, 3) and both sides (nan if none).
+
+    Args:
+        people: (15, 3) metres per person; non-finite joints leave their limbs out.
+    """
+    if not people:
+        return dict.fromkeys(FAMILIES, float("nan"))
+    lengths = limb_lengths(np.asarray(people, dtype=np.float64))  # (P, L)
+    out = {}
+    for fam in FAMILIES:
+        cols = [k for k in range(NUM_LIMBS) if limb_family(k) == fam]
+        vals = lengths[:, cols].ravel()
+        vals = vals[np.isfinite(vals)]
+        out[fam] = float(vals.mean()) if len(vals) else float("nan")
+    return out
+
+
+def _people(models: ModelSet, frames: Sequence) -> list[np.ndarray]:
+    """The joints (15, 3) of every person R-Pose accepts on ``frames`` (person score as shipped)."""
+    score = default_person_score(models.detector or DATA_DIR / DEFAULT_CHECKPOINT)
+    pipe = model_pipelines(models, person_score=score)["rpose"]
+    return [p.joints3d for f in frames for p in pipe(f.depth, f.camera)]
+
+
+def run(
+    quick: bool = False,
+    real: str | os.PathLike | None = None,
+    itop: Sequence[str] = ("shipped",),
+    panoptic: Sequence[str] = ("shipped",),
+) -> str:
+    """Measure every model set on its setting's real frames; returns the tables as Markdown.
+
+    ``quick`` changes nothing (four frames are quick); it is the benchmarks' common signature.
+    """
+    folder = Path(real) if real is not None else reference_dir()
+    if not folder.is_dir():
+        return (
+            f"no real reference frames: {folder} does not exist (see ../shared/real/README.md "
+            "of a checkout for what goes there, or pass --real DIR)"
+        )
+    refs = load_reference_frames(folder, utd_frames=0)
+    lines = [
+        f"Real frames: {folder}. R-Pose; the shipped person score where it was fitted for "
+        "the detector. People accepted per setting in the column heads.",
+        "",
+    ]
+    for setting, texts in (("itop", itop), ("panoptic", panoptic)):
+        frames = [r for r in refs if r.sensor == SENSOR_OF[setting]]
+        if not frames or not texts:
+            continue
+        ref = REFERENCE_LENGTHS[setting]
+        results = []
+        for text in texts:
+            models = replace(parse_models(text), setting=setting)
+            people = _people(models, frames)
+            results.append((models.label, len(people), family_lengths(people)))
+        lines += [
+            f"### {setting} setting: {len(frames)} real frames",
+            "",
+            "| limb | reference m | "
+            + " | ".join(f"{label} ({n} people)" for label, n, _ in results)
+            + " |",
+            "|---|---:|" + "---:|" * len(results),
+        ]
+        for fam in FAMILIES:
+            cells = [
+                f"{got[fam]:.3f} ({100 * (got[fam] / ref[fam] - 1):+.0f}%)" for _, _, got in results
+            ]
+            lines.append(f"| {fam} | {ref[fam]:.3f} | " + " | ".join(cells) + " |")
+        mean_err = [
+            np.nanmean([abs(got[f] / ref[f] - 1) for f in FAMILIES]) for _, _, got in results
+        ]
+        lines.append(
+            "| **mean abs. error** | | "
+            + " | ".join(f"**{100 * e:.1f}%**" for e in mean_err)
+            + " |"
+        )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--real", default=None, help="folder of real reference frames")
+    ap.add_argument("--itop", nargs="*", default=["shipped"], help="model sets, ITOP setting")
+    ap.add_argument(
+        "--panoptic", nargs="*", default=["shipped"], help="model sets, Panoptic setting"
+    )
+    args = ap.parse_args()
+    try:
+        print(run(real=args.real, itop=args.itop, panoptic=args.panoptic))
+    except ConfigError as e:
+        raise SystemExit(f"rpose bench real_limbs: {e}") from None
+
+
+if __name__ == "__main__":
+    main()
