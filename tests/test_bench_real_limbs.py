@@ -7,14 +7,20 @@ import math
 import numpy as np
 
 from rposelib.benchmarks import BENCHMARKS, real_limbs
+from rposelib.experiments.real import (
+    LIMB_FAMILIES,
+    REFERENCE_LENGTHS,
+    family_lengths,
+    limb_length_errors,
+)
 from rposelib.skeleton import L_ELBOW, L_HAND, R_ELBOW, R_HAND
 from rposelib.synth import make_frame
 
 
 def test_family_lengths_average_both_sides_and_people():
     people = [np.asarray(p, np.float64) for p in make_frame("panoptic", 0, 0).joints3d()]
-    got = real_limbs.family_lengths(people)
-    assert set(got) == set(real_limbs.FAMILIES)
+    got = family_lengths(people)
+    assert set(got) == set(LIMB_FAMILIES)
     fore = [
         np.linalg.norm(p[h] - p[e])
         for p in people
@@ -25,13 +31,17 @@ def test_family_lengths_average_both_sides_and_people():
     holed = [p.copy() for p in people]
     holed[0][R_HAND] = np.nan
     fore2 = [v for k, v in enumerate(fore) if k != 0]
-    assert math.isclose(real_limbs.family_lengths(holed)["Elbow-Hand"], float(np.mean(fore2)))
-    assert all(math.isnan(v) for v in real_limbs.family_lengths([]).values())
+    assert math.isclose(family_lengths(holed)["Elbow-Hand"], float(np.mean(fore2)))
+    assert all(math.isnan(v) for v in family_lengths([]).values())
+    err = limb_length_errors(people, "panoptic")
+    ref = REFERENCE_LENGTHS["panoptic"]["Elbow-Hand"]
+    assert math.isclose(err["Elbow-Hand"], got["Elbow-Hand"] / ref - 1.0)
+    assert math.isclose(err["mean_abs"], np.mean([abs(err[f]) for f in LIMB_FAMILIES]))
 
 
 def test_references_are_the_settings_label_lengths():
-    assert real_limbs.REFERENCE_LENGTHS["panoptic"]["Neck-Torso"] > 0.45  # BodyCenter torso
-    assert real_limbs.REFERENCE_LENGTHS["itop"]["Neck-Torso"] < 0.3
+    assert REFERENCE_LENGTHS["panoptic"]["Neck-Torso"] > 0.45  # BodyCenter torso
+    assert REFERENCE_LENGTHS["itop"]["Neck-Torso"] < 0.3
 
 
 def test_without_real_frames_it_says_where_they_go(tmp_path):
@@ -50,6 +60,6 @@ def test_on_frames_in_the_real_layout_it_measures_the_people_found(tmp_path):
     assert "shipped (1 people)" in text
     row = next(line for line in text.splitlines() if line.startswith("| Hip-Knee |"))
     got = float(row.split("|")[3].split()[0])
-    truth = real_limbs.family_lengths([np.asarray(f.joints3d()[0], np.float64)])["Hip-Knee"]
+    truth = family_lengths([np.asarray(f.joints3d()[0], np.float64)])["Hip-Knee"]
     assert abs(got - truth) < 0.05
     assert "panoptic setting" not in text

@@ -88,8 +88,12 @@ def test_reproduce_on_real_layouts(tmp_path):
     assert set(real_res["utd"]) == {"lifted", "rpose", "rpose_conf", "rpose_noprior", "creg"}
     assert 0 <= real_res["utd"]["rpose"]["offset_free"]["mAP"] <= 100
     assert real_res["reference"]["ITOP_train_000000000053.npy"]["standing"] == 1
+    if real_res["reference"]["ITOP_train_000000000053.npy"]["accepted"]:
+        # the person found on the stand-in frame has limbs of a person's length
+        assert real_res["reference_limb_errors"]["itop"]["mean_abs"] < 0.3
     report = (out / "report" / "report.md").read_text()
     assert "## Real frames" in report and (out / "report" / "real_frames.png").is_file()
+    assert "Limb lengths of the accepted people" in report
     assert res["table2_itop"]["data"] == "real itop data"
     assert res["table2_panoptic"]["data"] == "real panoptic data"
     assert (

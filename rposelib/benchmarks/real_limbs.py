@@ -34,43 +34,25 @@ import numpy as np
 
 from rposelib.config import DATA_DIR
 from rposelib.errors import ConfigError
-from rposelib.experiments.real import ModelSet, model_pipelines, parse_models
+from rposelib.experiments.real import (
+    LIMB_FAMILIES,
+    REFERENCE_LENGTHS,
+    ModelSet,
+    family_lengths,
+    limb_length_errors,
+    model_pipelines,
+    parse_models,
+)
 from rposelib.pipeline import default_person_score
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
-from rposelib.skeleton import ITOP_MEAN_LIMB_LENGTHS, NUM_LIMBS, limb_family, limb_lengths
-from rposelib.synth.labels import PANOPTIC_LABEL_LIMB_LENGTHS
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
-__all__ = ["REFERENCE_LENGTHS", "family_lengths", "run"]
+__all__ = ["run"]
 
-#: Reference mean limb length (metres) per family, by setting.
-REFERENCE_LENGTHS: dict[str, dict[str, float]] = {
-    "itop": dict(ITOP_MEAN_LIMB_LENGTHS),
-    "panoptic": dict(PANOPTIC_LABEL_LIMB_LENGTHS),
-}
 #: Which real sensor group each setting's frames come from.
 SENSOR_OF = {"itop": "xtion", "panoptic": "kinect_v2"}
-FAMILIES: tuple[str, ...] = tuple(ITOP_MEAN_LIMB_LENGTHS)
-
-
-def family_lengths(people: Sequence[np.ndarray]) -> dict[str, float]:
-    """Mean length (metres) per limb family over people (15, 3) and both sides (nan if none).
-
-    Args:
-        people: (15, 3) metres per person; non-finite joints leave their limbs out.
-    """
-    if not people:
-        return dict.fromkeys(FAMILIES, float("nan"))
-    lengths = limb_lengths(np.asarray(people, dtype=np.float64))  # (P, L)
-    out = {}
-    for fam in FAMILIES:
-        cols = [k for k in range(NUM_LIMBS) if limb_family(k) == fam]
-        vals = lengths[:, cols].ravel()
-        vals = vals[np.isfinite(vals)]
-        out[fam] = float(vals.mean()) if len(vals) else float("nan")
-    return out
 
 
 def _people(models: ModelSet, frames: Sequence) -> list[np.ndarray]:
@@ -111,26 +93,28 @@ def run(
         for text in texts:
             models = replace(parse_models(text), setting=setting)
             people = _people(models, frames)
-            results.append((models.label, len(people), family_lengths(people)))
+            results.append(
+                (
+                    models.label,
+                    len(people),
+                    family_lengths(people),
+                    limb_length_errors(people, setting),
+                )
+            )
         lines += [
             f"### {setting} setting: {len(frames)} real frames",
             "",
             "| limb | reference m | "
-            + " | ".join(f"{label} ({n} people)" for label, n, _ in results)
+            + " | ".join(f"{label} ({n} people)" for label, n, _, _ in results)
             + " |",
             "|---|---:|" + "---:|" * len(results),
         ]
-        for fam in FAMILIES:
-            cells = [
-                f"{got[fam]:.3f} ({100 * (got[fam] / ref[fam] - 1):+.0f}%)" for _, _, got in results
-            ]
+        for fam in LIMB_FAMILIES:
+            cells = [f"{got[fam]:.3f} ({100 * err[fam]:+.0f}%)" for _, _, got, err in results]
             lines.append(f"| {fam} | {ref[fam]:.3f} | " + " | ".join(cells) + " |")
-        mean_err = [
-            np.nanmean([abs(got[f] / ref[f] - 1) for f in FAMILIES]) for _, _, got in results
-        ]
         lines.append(
             "| **mean abs. error** | | "
-            + " | ".join(f"**{100 * e:.1f}%**" for e in mean_err)
+            + " | ".join(f"**{100 * err['mean_abs']:.1f}%**" for _, _, _, err in results)
             + " |"
         )
         lines.append("")

@@ -39,6 +39,7 @@ from rposelib.pipeline import Pipeline, default_person_score, evaluate_pipeline
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import VARIANT_LABELS, load_regressor
+from rposelib.synth.labels import PANOPTIC_LABEL_LIMB_LENGTHS
 from rposelib.synth.realism import load_reference_frames
 from rposelib.viz.overlay import plot_frames_grid
 
@@ -46,6 +47,10 @@ __all__ = [
     "KNOWN_PEOPLE",
     "UTD_TEST_SUBJECTS",
     "THRESHOLD",
+    "REFERENCE_LENGTHS",
+    "LIMB_FAMILIES",
+    "family_lengths",
+    "limb_length_errors",
     "utd_test_frames",
     "ModelSet",
     "parse_models",
@@ -68,6 +73,45 @@ KNOWN_PEOPLE = {
 UTD_TEST_SUBJECTS = (3, 4)
 #: AP distance, metres.
 THRESHOLD = 0.10
+
+
+#: Reference mean limb length (metres) per family, by setting: ITOP's means, and the
+#: official Residual Pose prior fitted on real Panoptic poses (Panoptic's joint definitions).
+REFERENCE_LENGTHS: dict[str, dict[str, float]] = {
+    "itop": dict(sk.ITOP_MEAN_LIMB_LENGTHS),
+    "panoptic": dict(PANOPTIC_LABEL_LIMB_LENGTHS),
+}
+#: The limb families, side-free (``rposelib.skeleton.limb_family`` names).
+LIMB_FAMILIES: tuple[str, ...] = tuple(sk.ITOP_MEAN_LIMB_LENGTHS)
+
+
+def family_lengths(people: Sequence[np.ndarray]) -> dict[str, float]:
+    """Mean length (metres) per limb family over people (15, 3) and both sides (nan if none).
+
+    Args:
+        people: (15, 3) metres per person; non-finite joints leave their limbs out.
+    """
+    if not people:
+        return dict.fromkeys(LIMB_FAMILIES, float("nan"))
+    lengths = sk.limb_lengths(np.asarray(people, dtype=np.float64))  # (P, L)
+    out = {}
+    for fam in LIMB_FAMILIES:
+        cols = [k for k in range(sk.NUM_LIMBS) if sk.limb_family(k) == fam]
+        vals = lengths[:, cols].ravel()
+        vals = vals[np.isfinite(vals)]
+        out[fam] = float(vals.mean()) if len(vals) else float("nan")
+    return out
+
+
+def limb_length_errors(people: Sequence[np.ndarray], setting: str) -> dict[str, float]:
+    """Relative error (length / reference - 1) per limb family of people, and its mean
+    absolute value (key ``"mean_abs"``), against :data:`REFERENCE_LENGTHS` of ``setting``."""
+    got = family_lengths(people)
+    ref = REFERENCE_LENGTHS[setting]
+    out = {f: got[f] / ref[f] - 1.0 for f in LIMB_FAMILIES}
+    vals = [abs(v) for v in out.values() if np.isfinite(v)]
+    out["mean_abs"] = float(np.mean(vals)) if vals else float("nan")
+    return out
 
 
 def utd_test_frames(folder: str | os.PathLike, stride: int) -> list[Frame]:
@@ -283,12 +327,14 @@ def real_frames_section(
         }
         rows = ["| frame | sensor | accepted | standing |", "|---|---|---:|---:|"]
         results["reference"] = {}
+        joints: dict[str, list[np.ndarray]] = {"itop": [], "panoptic": []}
         for r in refs:
             pipe = pipes[_setting_of(r.camera)]
             ((name, found, standing),) = reference_people(pipe, [r])
             results["reference"][name] = {"accepted": found, "standing": standing}
             rows.append(f"| {name} | {r.sensor} | {found} | {standing} |")
             people = pipe(r.depth, r.camera)
+            joints[_setting_of(r.camera)] += [p.joints3d for p in people]
             kp = np.stack([p.joints2d for p in people]) if people else None
             frame = Frame(depth=r.depth, camera=r.camera, people=[])
             pics.append((frame, kp, f"{Path(name).stem}: {found} / {standing}"))
@@ -296,10 +342,26 @@ def real_frames_section(
             max(v["accepted"] - (v["standing"] or 0), 0) for v in results["reference"].values()
         )
         results["reference_false_people"] = false
+        errs = {s: limb_length_errors(j, s) for s, j in joints.items() if j}
+        results["reference_limb_errors"] = errs
+        limbs = [
+            "| setting | people | " + " | ".join(LIMB_FAMILIES) + " | mean abs. |",
+            "|---|---:|" + "---:|" * (len(LIMB_FAMILIES) + 1),
+        ] + [
+            f"| {s} | {len(joints[s])} | "
+            + " | ".join(f"{100 * e[f]:+.0f}%" for f in LIMB_FAMILIES)
+            + f" | {100 * e['mean_abs']:.1f}% |"
+            for s, e in errs.items()
+        ]
         md.append(
             "### Unlabelled ITOP (Xtion) and CMU Panoptic (Kinect v2) frames\n\n"
             + "\n".join(rows)
-            + f"\n\nFalse people: {false}.\n"
+            + f"\n\nFalse people: {false}.\n\n"
+            "Limb lengths of the accepted people against each setting's label lengths "
+            "(ITOP's means; the official prior fitted on real Panoptic poses, whose joints "
+            "follow Panoptic's definitions), relative error (`rpose bench real_limbs`):\n\n"
+            + "\n".join(limbs)
+            + "\n"
         )
     fig = plot_frames_grid([p[0] for p in pics], [p[1] for p in pics], [p[2] for p in pics])
     out = Path(out_dir) / "real_frames.png"
