@@ -21,10 +21,12 @@ Under load a spinning thread steals the core its partner needs: measured on a
 
 from __future__ import annotations
 
+import functools
+import importlib
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from rposelib.errors import ConfigError
 
@@ -152,3 +154,27 @@ def torch_threads_spin() -> bool:
     import torch  # already imported: the case this function is about
 
     return torch.get_num_threads() > 1
+
+
+#: ``RPOSE_NUMBA=0`` turns the compiled (numba) kernels off: lifting runs its numpy
+#: path and the realistic world is ray-cast with Embree instead of rasterised.
+NUMBA_ENV = "RPOSE_NUMBA"
+
+
+@functools.cache
+def _import_compiled(module: str, name: str) -> Any:
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ImportError:  # numba (the optional numba extra) is not installed
+        return None
+
+
+def compiled_kernel(module: str, name: str) -> Any:
+    """The numba-compiled function ``module.name``, or None without numba or with ``RPOSE_NUMBA=0``.
+
+    :data:`NUMBA_ENV` is read on every call (a dictionary look-up); the import is
+    tried once per function.
+    """
+    if os.environ.get(NUMBA_ENV, "1").strip() == "0":
+        return None
+    return _import_compiled(module, name)

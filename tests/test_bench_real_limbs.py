@@ -33,7 +33,7 @@ def test_family_lengths_average_both_sides_and_people():
     fore2 = [v for k, v in enumerate(fore) if k != 0]
     assert math.isclose(family_lengths(holed)["Elbow-Hand"], float(np.mean(fore2)))
     assert all(math.isnan(v) for v in family_lengths([]).values())
-    err = limb_length_errors(people, "panoptic")
+    err = limb_length_errors(got, "panoptic")
     ref = REFERENCE_LENGTHS["panoptic"]["Elbow-Hand"]
     assert math.isclose(err["Elbow-Hand"], got["Elbow-Hand"] / ref - 1.0)
     assert math.isclose(err["mean_abs"], np.mean([abs(err[f]) for f in LIMB_FAMILIES]))

@@ -9,6 +9,7 @@ import open3d as o3d
 import pytest
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
+from rposelib.config import NUMBA_ENV
 from rposelib.synth import render
 from rposelib.synth.generate import make_frame_and_render
 
@@ -36,9 +37,9 @@ def _boxes(rng, n: int, near: bool = False):
 
 
 def _both(camera, meshes, solids, monkeypatch):
-    monkeypatch.setenv(render.NUMBA_ENV, "0")
+    monkeypatch.setenv(NUMBA_ENV, "0")
     ref = render.render_people(camera, meshes, solids)
-    monkeypatch.setenv(render.NUMBA_ENV, "1")
+    monkeypatch.setenv(NUMBA_ENV, "1")
     assert render._rasterizer() is not None
     got = render.render_people(camera, meshes, solids)
     return ref, got

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -409,9 +410,10 @@ def _stop_after_first_shard(out) -> None:
 
 
 def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeypatch, capsys):
-    from rposelib.cli import generate as gen_cli
     from rposelib.cli import main
     from rposelib.datasets.shards import list_shards, shard_progress
+
+    gen = sys.modules["rposelib.synth.generate"]  # the module rpose generate renders with
 
     ref = tmp_path / "ref"
     assert main(_gen_argv(ref)) == 0
@@ -419,7 +421,7 @@ def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeyp
     assert len(want) == 4  # 3 shards and the manifest
 
     # a run stopped (Ctrl-C) while rendering frame 4: shard 1 of 3 written
-    real = gen_cli.iter_frames
+    real = gen.iter_frames
 
     def stopping(*a, **kw):
         for k, f in enumerate(real(*a, **kw)):
@@ -428,10 +430,10 @@ def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeyp
             yield f
 
     out = tmp_path / "stopped"
-    monkeypatch.setattr(gen_cli, "iter_frames", stopping)
+    monkeypatch.setattr(gen, "iter_frames", stopping)
     with pytest.raises(KeyboardInterrupt):
         main(_gen_argv(out))
-    monkeypatch.setattr(gen_cli, "iter_frames", real)
+    monkeypatch.setattr(gen, "iter_frames", real)
     prog = shard_progress(out)
     assert not prog.complete and prog.frames_done == 2 and len(prog.shards) == 1
     with pytest.raises(DataFormatError, match="incomplete"):
@@ -444,7 +446,7 @@ def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeyp
         rendered.append(kw.get("start", 0))
         return real(*a, **kw)
 
-    monkeypatch.setattr(gen_cli, "iter_frames", counting)
+    monkeypatch.setattr(gen, "iter_frames", counting)
     assert main(_gen_argv(out, "--resume")) == 0
     assert rendered == [2]  # only frames 2..4 were made again
     assert "wrote 3 itop frames after the 2 already written" in capsys.readouterr().out
@@ -460,7 +462,7 @@ def test_generate_resume_continues_a_stopped_run_byte_for_byte(tmp_path, monkeyp
     assert main(_gen_argv(out, "--resume", "--compression", "3")) == 1
     assert "cannot resume" in capsys.readouterr().err
     # the same arguments with two workers: the rest rendered in parallel, the same bytes
-    monkeypatch.setattr(gen_cli, "iter_frames", real)
+    monkeypatch.setattr(gen, "iter_frames", real)
     assert main(_gen_argv(out, "--resume", "--workers", "2")) == 0
     assert _files(out) == want
 

@@ -93,14 +93,8 @@ def run(
         for text in texts:
             models = replace(parse_models(text), setting=setting)
             people = _people(models, frames)
-            results.append(
-                (
-                    models.label,
-                    len(people),
-                    family_lengths(people),
-                    limb_length_errors(people, setting),
-                )
-            )
+            got = family_lengths(people)
+            results.append((models.label, len(people), got, limb_length_errors(got, setting)))
         lines += [
             f"### {setting} setting: {len(frames)} real frames",
             "",

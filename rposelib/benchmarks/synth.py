@@ -17,12 +17,11 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
 import time
 
-from rposelib.frames import Frame
 from rposelib.synth import PRESETS, make_frame
+from rposelib.synth.generate import parallel_frames, pool_context
 
 os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
@@ -54,24 +53,19 @@ def _measure(preset: str, n: int, seed: int = 1) -> dict:
     return {"n": n, "wall": wall, "cpu": cpu, "stages": stages, "people": people, "pool": pool}
 
 
-def _render(job: tuple[str, int, int]) -> Frame:
-    preset, seed, i = job
-    return make_frame(preset, seed, i)
-
-
 def _measure_parallel(preset: str, n: int, workers: int, seed: int = 1) -> float:
-    """Frames/s of ``workers`` processes on the frames :func:`_measure` just timed.
+    """Frames/s of ``rpose generate --workers`` (:func:`parallel_frames`) on the frames
+    :func:`_measure` just timed.
 
-    What ``rpose generate --workers`` does (a pool of processes, each frame sent back
-    to the main one). Where ``fork`` exists the pool is forked after :func:`_measure`
-    ran in this process, so its workers start with the body pool built, as the
-    workers of a long ``rpose generate`` run soon are.
+    Where ``fork`` exists the pool is forked after :func:`_measure` ran in this
+    process, so its workers start with the body pool built, as the workers of a long
+    ``rpose generate`` run soon are; each frame is sent back to this process.
     """
-    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    with multiprocessing.get_context(method).Pool(workers) as pool:
-        pool.map(_render, [(preset, seed + 1, i) for i in range(2 * workers)])  # start up
+    with pool_context().Pool(workers) as pool:
+        for _ in parallel_frames(preset, 2 * workers, seed + 1, workers, pool=pool):  # start up
+            pass
         t0 = time.perf_counter()
-        done = sum(1 for _ in pool.imap(_render, [(preset, seed, i) for i in range(n)], 2))
+        done = sum(1 for _ in parallel_frames(preset, n, seed, workers, pool=pool))
         return done / (time.perf_counter() - t0)
 
 

@@ -26,15 +26,10 @@ as it is.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import itertools
-import multiprocessing
 import os
 import sys
 import time
-from collections import deque
-from collections.abc import Iterator
-from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -43,8 +38,7 @@ from rposelib.cli.args import float_in, int_in, output_dir, positive_int
 from rposelib.cli.args import seed as seed_arg
 from rposelib.datasets.shards import shard_progress, write_shards
 from rposelib.errors import ValueRangeError
-from rposelib.frames import Frame
-from rposelib.synth.generate import check_generate_args, iter_frames, make_frame
+from rposelib.synth.generate import check_generate_args, parallel_frames, pool_context
 from rposelib.synth.scene import PRESETS
 from rposelib.synth.sequence import SEQUENCE_PRESETS, check_sequence_args, iter_sequence
 
@@ -120,53 +114,6 @@ def _fps(text: str) -> float:
     return value
 
 
-def _render(job: tuple[str, int, int]) -> Frame:
-    """Frame ``i`` of the stream ``(preset, seed)``: ``job = (preset, seed, i)``."""
-    preset, seed, i = job
-    return make_frame(preset, seed, i)
-
-
-def _context() -> multiprocessing.context.BaseContext:
-    """``fork`` where there is one (workers start at once, nothing to re-import), else spawn."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-
-
-def parallel_frames(
-    preset: str, n_frames: int, seed: int, workers: int, start: int = 0, pool: Any = None
-) -> Iterator[Frame]:
-    """Frames ``start .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
-
-    The same frames, in the same order, as :func:`rposelib.synth.generate.iter_frames`;
-    at most four frames per worker are rendered ahead of the consumer, so memory stays
-    small and work the consumer gives the same pool (``pool``: e.g. the shard
-    encoding of :func:`rposelib.datasets.shards.write_shards`) is not queued behind
-    the whole set.
-    """
-    check_generate_args(preset, n_frames, seed)
-    start = int(start)
-    if not 0 <= start <= int(n_frames):
-        raise ValueRangeError(f"start must be in [0, {n_frames}], got {start}")
-    if start == int(n_frames):
-        return
-    if workers <= 1 and pool is None:
-        yield from iter_frames(preset, int(n_frames) - start, seed, start=start)
-        return
-    jobs = ((preset, int(seed), i) for i in range(start, int(n_frames)))
-    with contextlib.ExitStack() as stack:
-        if pool is None:
-            pool = stack.enter_context(_context().Pool(workers))
-        ahead: deque[Any] = deque(
-            pool.apply_async(_render, (j,)) for j in itertools.islice(jobs, 4 * workers)
-        )
-        while ahead:
-            frame = ahead.popleft().get()
-            job = next(jobs, None)
-            if job is not None:
-                ahead.append(pool.apply_async(_render, (job,)))
-            yield frame
-
-
 def run_generate(args: argparse.Namespace) -> int:
     """Run ``rpose generate``; returns the exit status."""
 
@@ -221,7 +168,7 @@ def run_generate(args: argparse.Namespace) -> int:
         pool = None
     else:
         # one pool renders the frames and encodes the shards (write_shards' pool)
-        pool = _context().Pool(workers) if workers > 1 else None
+        pool = pool_context().Pool(workers) if workers > 1 else None
         frames = parallel_frames(
             args.preset, args.frames, args.seed, workers, start=start, pool=pool
         )

@@ -103,12 +103,12 @@ def family_lengths(people: Sequence[np.ndarray]) -> dict[str, float]:
     return out
 
 
-def limb_length_errors(people: Sequence[np.ndarray], setting: str) -> dict[str, float]:
-    """Relative error (length / reference - 1) per limb family of people, and its mean
-    absolute value (key ``"mean_abs"``), against :data:`REFERENCE_LENGTHS` of ``setting``."""
-    got = family_lengths(people)
+def limb_length_errors(lengths: dict[str, float], setting: str) -> dict[str, float]:
+    """Relative error (length / reference - 1) per limb family, and its mean absolute
+    value (key ``"mean_abs"``), of :func:`family_lengths` ``lengths`` against
+    :data:`REFERENCE_LENGTHS` of ``setting``."""
     ref = REFERENCE_LENGTHS[setting]
-    out = {f: got[f] / ref[f] - 1.0 for f in LIMB_FAMILIES}
+    out = {f: lengths[f] / ref[f] - 1.0 for f in LIMB_FAMILIES}
     vals = [abs(v) for v in out.values() if np.isfinite(v)]
     out["mean_abs"] = float(np.mean(vals)) if vals else float("nan")
     return out
@@ -330,10 +330,10 @@ def real_frames_section(
         joints: dict[str, list[np.ndarray]] = {"itop": [], "panoptic": []}
         for r in refs:
             pipe = pipes[_setting_of(r.camera)]
-            ((name, found, standing),) = reference_people(pipe, [r])
+            people = pipe(r.depth, r.camera)  # once: counted, drawn and measured
+            name, found, standing = r.name, len(people), KNOWN_PEOPLE.get(r.name)
             results["reference"][name] = {"accepted": found, "standing": standing}
             rows.append(f"| {name} | {r.sensor} | {found} | {standing} |")
-            people = pipe(r.depth, r.camera)
             joints[_setting_of(r.camera)] += [p.joints3d for p in people]
             kp = np.stack([p.joints2d for p in people]) if people else None
             frame = Frame(depth=r.depth, camera=r.camera, people=[])
@@ -342,7 +342,7 @@ def real_frames_section(
             max(v["accepted"] - (v["standing"] or 0), 0) for v in results["reference"].values()
         )
         results["reference_false_people"] = false
-        errs = {s: limb_length_errors(j, s) for s, j in joints.items() if j}
+        errs = {s: limb_length_errors(family_lengths(j), s) for s, j in joints.items() if j}
         results["reference_limb_errors"] = errs
         limbs = [
             "| setting | people | " + " | ".join(LIMB_FAMILIES) + " | mean abs. |",

@@ -38,7 +38,6 @@ over people and joints.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -46,6 +45,8 @@ from typing import Any
 import numpy as np
 
 from rposelib.camera import Camera
+from rposelib.config import NUMBA_ENV as NUMBA_ENV  # re-exported: RPOSE_NUMBA
+from rposelib.config import compiled_kernel
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.skeleton import (
     NUM_JOINTS,
@@ -504,26 +505,11 @@ def lift(
 #: keypoint dtypes the compiled kernel takes; it takes float32 depth only (its window sums
 #: are exact in float64 in any order, so the loop and numpy's pairwise sum agree)
 _KERNEL_UV = (np.dtype(np.float32), np.dtype(np.float64))
-#: ``RPOSE_NUMBA=0`` keeps lifting on the vectorised numpy path
-NUMBA_ENV = "RPOSE_NUMBA"
-_KERNEL: list[Any] = []  # [kernel or None], filled on first use
 
 
 def _compiled_kernel() -> Any:
-    """:func:`rposelib.pose3d._lift_kernel.lift_kernel`, or None without numba.
-
-    The environment variable :data:`NUMBA_ENV` set to ``0`` turns it off; read on
-    every call (a dictionary look-up), the import is tried once.
-    """
-    if os.environ.get(NUMBA_ENV, "1").strip() == "0":
-        return None
-    if not _KERNEL:
-        try:
-            from rposelib.pose3d._lift_kernel import lift_kernel  # optional: the fast extra
-        except ImportError:
-            lift_kernel = None
-        _KERNEL.append(lift_kernel)
-    return _KERNEL[0]
+    """:func:`rposelib.pose3d._lift_kernel.lift_kernel`, or None (see :func:`compiled_kernel`)."""
+    return compiled_kernel("rposelib.pose3d._lift_kernel", "lift_kernel")
 
 
 def compiled_lifting() -> bool:

@@ -24,10 +24,15 @@ no reading, as with a real sensor.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import itertools
+import multiprocessing
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -63,6 +68,8 @@ __all__ = [
     "iter_frames",
     "make_frame",
     "make_frame_and_render",
+    "parallel_frames",
+    "pool_context",
     "compute_visibility",
     "VISIBILITY_MARGIN",
 ]
@@ -465,3 +472,50 @@ def generate(
     if progress:
         it = tqdm(it, total=n_frames, desc=f"synth {preset}", unit="frame")
     return list(it)
+
+
+def _render(job: tuple[str, int, int]) -> Frame:
+    """Frame ``i`` of the stream ``(preset, seed)``: ``job = (preset, seed, i)``."""
+    preset, seed, i = job
+    return make_frame(preset, seed, i)
+
+
+def pool_context() -> multiprocessing.context.BaseContext:
+    """``fork`` where there is one (workers start at once, nothing to re-import), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def parallel_frames(
+    preset: str, n_frames: int, seed: int, workers: int, start: int = 0, pool: Any = None
+) -> Iterator[Frame]:
+    """Frames ``start .. n_frames - 1`` of ``(preset, seed)`` rendered by ``workers`` processes.
+
+    The same frames, in the same order, as :func:`iter_frames` (``rpose generate --workers``);
+    at most four frames per worker are rendered ahead of the consumer, so memory stays
+    small and work the consumer gives the same pool (``pool``: e.g. the shard
+    encoding of :func:`rposelib.datasets.shards.write_shards`) is not queued behind
+    the whole set.
+    """
+    check_generate_args(preset, n_frames, seed)
+    start = int(start)
+    if not 0 <= start <= int(n_frames):
+        raise ValueRangeError(f"start must be in [0, {n_frames}], got {start}")
+    if start == int(n_frames):
+        return
+    if workers <= 1 and pool is None:
+        yield from iter_frames(preset, int(n_frames) - start, seed, start=start)
+        return
+    jobs = ((preset, int(seed), i) for i in range(start, int(n_frames)))
+    with contextlib.ExitStack() as stack:
+        if pool is None:
+            pool = stack.enter_context(pool_context().Pool(workers))
+        ahead: deque[Any] = deque(
+            pool.apply_async(_render, (j,)) for j in itertools.islice(jobs, 4 * workers)
+        )
+        while ahead:
+            frame = ahead.popleft().get()
+            job = next(jobs, None)
+            if job is not None:
+                ahead.append(pool.apply_async(_render, (job,)))
+            yield frame

@@ -27,6 +27,7 @@ import open3d as o3d
 import open3d.core as o3c
 
 from rposelib.camera import Camera
+from rposelib.config import compiled_kernel
 
 __all__ = [
     "camera_rays",
@@ -381,23 +382,9 @@ def box_meshes(
     return cam.reshape(-1, 3).astype(np.float32), tris, refl
 
 
-#: ``RPOSE_NUMBA=0`` casts the realistic world's meshes with Embree instead of drawing
-#: them with the compiled rasterizer (the same depths to float32 rounding)
-NUMBA_ENV = "RPOSE_NUMBA"
-_RASTER: list[Any] = []  # [rasterize or None], filled on first use
-
-
 def _rasterizer() -> Any:
-    """:func:`rposelib.synth._raster.rasterize`, or None without numba or with ``RPOSE_NUMBA=0``."""
-    if os.environ.get(NUMBA_ENV, "1").strip() == "0":
-        return None
-    if not _RASTER:
-        try:
-            from rposelib.synth._raster import rasterize  # optional: the numba extra
-        except ImportError:
-            rasterize = None
-        _RASTER.append(rasterize)
-    return _RASTER[0]
+    """:func:`rposelib.synth._raster.rasterize`, or None (see :func:`compiled_kernel`)."""
+    return compiled_kernel("rposelib.synth._raster", "rasterize")
 
 
 def _cover_boxes(camera: Camera, box_vertices: np.ndarray, cover: np.ndarray) -> None:
