@@ -44,9 +44,10 @@ from rposelib.metrics import PartTable, frame_errors
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.grouping import group
 from rposelib.pose3d.lifting import LiftOptions
+from rposelib.pose3d.pairs import SHIPPED_DETECTOR
 from rposelib.pose3d.people import LiftedPeople, lift_people
 from rposelib.pose3d.person_score import PersonScore
-from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.prior import SHIPPED_PRIORS, LimbPrior, shipped_prior_path
 from rposelib.pose3d.regressor import fast_regressor, load_regressor
 from rposelib.pose3d.tracking import Tracker, TrackerConfig
 from rposelib.skeleton import NUM_JOINTS
@@ -56,6 +57,7 @@ __all__ = [
     "evaluate_pipeline",
     "STAGES",
     "PIPELINE_VARIANTS",
+    "PIPELINE_SETTINGS",
     "PersonPose3D",
     "FrameResult",
     "Pipeline",
@@ -110,10 +112,12 @@ STAGES = ("cnn", "grouping", "lifting", "regressor")
 #: Shipped regressors that run int8 by default: (setting, variant) pairs whose
 #: R-Pose mAP@10cm drops by < 0.5 with int8 on the synthetic test streams, on both
 #: 300 and 1000 test frames (``python -m rposelib.benchmarks.regressor
-#: --shipped-accuracy N``). Panoptic C-Reg lost 0.51 on 300 frames: it stays fp32.
+#: --shipped-accuracy N``; ``panoptic_v2``: 300 frames, at most 0.31). Panoptic C-Reg
+#: lost 0.51 on 300 frames: it stays fp32.
 INT8_SHIPPED = frozenset(
     {("itop", v) for v in ("rpose", "rpose_conf", "rpose_noprior", "creg")}
     | {("panoptic", v) for v in ("rpose", "rpose_conf", "rpose_noprior")}
+    | {("panoptic_v2", v) for v in ("rpose", "rpose_conf", "rpose_noprior", "creg")}
 )
 #: Depth at or beyond this (metres) is no depth sensor's reading: millimetres passed as metres.
 MAX_DEPTH_M = 20.0
@@ -121,23 +125,33 @@ MAX_DEPTH_M = 20.0
 MIN_MAX_DEPTH_M = 0.1
 
 
+#: The shipped settings (``data/regressor/<setting>_<variant>.pt``):
+#:
+#: - ``"itop"``: single person, Xtion, ITOP's joints;
+#: - ``"panoptic"``: multi-person, Kinect v2, ITOP's anatomy (first synthetic world);
+#: - ``"panoptic_v2"``: multi-person, Kinect v2, trained on the realistic world
+#:   (``panoptic_v2`` preset); its joints follow CMU Panoptic's definitions
+#:   (BodyCenter torso near the pelvis, ear-midpoint head), those of real Panoptic labels.
+PIPELINE_SETTINGS = tuple(SHIPPED_PRIORS)
+
+
 def default_paths(setting: str = "itop", variant: str = "rpose") -> dict[str, Path]:
     """Where the shipped checkpoints of a setting live in ``data/``.
 
     Args:
-        setting: ``"itop"`` (single person, Xtion) or ``"panoptic"`` (multi-person, Kinect v2).
+        setting: one of :data:`PIPELINE_SETTINGS`.
         variant: one of :data:`PIPELINE_VARIANTS`.
 
     Returns:
         ``{"detector": ..., "prior": ..., "regressor": ...}`` (regressor absent for ``"lifted"``).
     """
-    if setting not in ("itop", "panoptic"):
-        raise ConfigError(f"unknown setting {setting!r}; expected 'itop' or 'panoptic'")
+    if setting not in PIPELINE_SETTINGS:
+        raise ConfigError(f"unknown setting {setting!r}; expected one of {PIPELINE_SETTINGS}")
     if variant not in PIPELINE_VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; expected one of {PIPELINE_VARIANTS}")
     paths = {
-        "detector": DATA_DIR / "pose2d" / "mpm_synth.pt",
-        "prior": DATA_DIR / "prior" / f"{setting}_synth.npz",
+        "detector": DATA_DIR / SHIPPED_DETECTOR,
+        "prior": shipped_prior_path(setting),
     }
     if variant != "lifted":
         paths["regressor"] = DATA_DIR / "regressor" / f"{setting}_{variant}.pt"
@@ -283,7 +297,7 @@ class Pipeline:
 
         Args:
             variant: one of :data:`PIPELINE_VARIANTS`.
-            setting: ``"itop"`` or ``"panoptic"``: which shipped prior and regressor to use.
+            setting: one of :data:`PIPELINE_SETTINGS`: which shipped prior and regressor to use.
             detector, prior, regressor: paths that replace the defaults.
             device: torch device of the 2D CNN.
             lift_options: replace the lifting options; by default those the regressor's

@@ -199,3 +199,31 @@ def test_shipped_regressors_run_int8_by_default_where_measured():
             assert np.abs(ra.joints3d() - rb.joints3d()).max() < 0.02
     with pytest.raises(ConfigError, match="int8"):
         Pipeline.from_pretrained("rpose", "itop", int8="fast")
+
+
+def test_panoptic_v2_setting_outputs_panoptic_joint_definitions():
+    """The realistic-world Panoptic regressors put the torso at BodyCenter, near the pelvis."""
+    from rposelib.config import DATA_DIR  # only this test names the shipped files
+    from rposelib.skeleton import L_HIP, NECK, R_HIP, TORSO
+
+    paths = default_paths("panoptic_v2", "rpose")
+    assert paths["regressor"] == DATA_DIR / "regressor" / "panoptic_v2_rpose.pt"
+    assert paths["prior"] == DATA_DIR / "prior" / "panoptic_synth.npz"  # ITOP-anatomy lifting
+    frames = generate("panoptic_v2", 3, seed=41)
+    spans = {}
+    for setting in ("panoptic", "panoptic_v2"):
+        pipe = Pipeline.from_pretrained("rpose", setting)
+        people = [p.joints3d for r in pipe.run([f.depth for f in frames], frames[0].camera)
+                  for p in r.people]  # fmt: skip
+        assert len(people) >= 3
+        j = np.stack(people)
+        hips = 0.5 * (j[:, L_HIP] + j[:, R_HIP])
+        spans[setting] = (
+            float(np.median(np.linalg.norm(j[:, NECK] - j[:, TORSO], axis=-1))),
+            float(np.median(np.linalg.norm(j[:, TORSO] - hips, axis=-1))),
+        )
+    # real Panoptic labels (official_stats): Neck-Torso ~0.50 m, Torso-Hip ~0.10 m;
+    # ITOP's anatomy puts the torso at mid-spine, about halfway
+    neck_torso, torso_hip = spans["panoptic_v2"]
+    assert neck_torso > 0.38 and torso_hip < 0.16
+    assert spans["panoptic"][1] > torso_hip + 0.05

@@ -15,11 +15,13 @@ from rposelib.pose3d.regressor import (
     RegressorConfig,
     build_regressor,
     count_parameters,
+    dequantize_rows,
     fast_regressor,
     fit_standardizer,
     fuse_batchnorm,
     load_regressor,
     parameter_summary,
+    quantize_rows,
     save_regressor,
 )
 from rposelib.skeleton import NUM_JOINTS
@@ -245,3 +247,56 @@ def test_predict_equals_the_torch_formula_in_every_chunk_and_keeps_train_mode(va
         else:  # a smaller matmul may sum in another order: float32 rounding only
             np.testing.assert_allclose(out, ref, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(m.predict(torch.from_numpy(lifted), c), ref)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    rows=st.integers(1, 9),
+    cols=st.integers(1, 17),
+    scale=st.floats(1e-6, 1e3),
+    seed=st.integers(0, 2**31 - 1),
+    zero_row=st.booleans(),
+)
+def test_int8_rows_round_trip_within_half_a_step(rows, cols, scale, seed, zero_row) -> None:
+    w = torch.from_numpy(np.random.default_rng(seed).normal(size=(rows, cols)) * scale).float()
+    if zero_row:
+        w[0] = 0.0
+    bias = torch.arange(rows, dtype=torch.float32)
+    mean = torch.ones(3, 2)  # 2-D standardisation buffers are kept as they are
+    q = quantize_rows({"fc.weight": w, "fc.bias": bias, "in_mean": mean})
+    assert q["fc.weight"].dtype == torch.int8 and q["fc.weight"].shape == w.shape
+    assert q["fc.bias"] is bias and q["in_mean"] is mean
+    back = dequantize_rows(q)
+    assert set(back) == {"fc.weight", "fc.bias", "in_mean"}
+    step = w.abs().amax(dim=1, keepdim=True) / 127.0
+    assert bool((torch.abs(back["fc.weight"] - w) <= 0.5 * step * (1 + 1e-5) + 1e-30).all())
+    assert bool((back["fc.weight"][0] == 0).all()) if zero_row else True
+
+
+def test_int8_checkpoint_loads_close_and_refuses_a_missing_scale(tmp_path) -> None:
+    from rposelib.checkpoints import load_checkpoint, save_checkpoint
+    from rposelib.pose3d.train import strip_training_state
+
+    lifted, target = _poses(50)
+    m = build_regressor(
+        "creg",
+        width=32,
+        num_blocks=2,
+        stats=fit_standardizer(lifted, target),
+        seed=1,
+        zero_init=False,
+    )
+    m.eval()
+    p = save_regressor(tmp_path / "r.pt", m)
+    q = strip_training_state(p, tmp_path / "q.pt", int8=True)
+    assert q.stat().st_size < p.stat().st_size
+    m8 = load_regressor(q)
+    err = np.abs(m8.predict(lifted) - m.predict(lifted)).max()
+    assert 0 < err < 0.01  # metres: int8 rows move the output, by millimetres
+    ck = load_checkpoint(q)
+    sd = {k: t for k, t in ck["state_dict"].items() if k != "inp.weight.int8_scale"}
+    save_checkpoint(
+        tmp_path / "bad.pt", "creg", ck["config"], sd, stats=ck["stats"], kind="regressor"
+    )
+    with pytest.raises(CheckpointError, match=r"bad.pt \[state_dict\]\[inp.weight\].*scale"):
+        load_regressor(tmp_path / "bad.pt")

@@ -6,7 +6,9 @@ import argparse
 
 import numpy as np
 import pytest
+import torch
 
+from rposelib.checkpoints import load_checkpoint
 from rposelib.cli import evaluate, ship_regressors, train3d
 from rposelib.cli.train3d import max_gap_arg
 from rposelib.errors import ConfigError
@@ -69,9 +71,21 @@ def test_load_variants_and_ship(tmp_path) -> None:
     )
     assert args.func(args) == 0
     shipped, ck = load_regressor(tmp_path / "dst" / "itop_rpose.pt", return_checkpoint=True)
-    assert "optimizer" not in ck["extra"] and ck["extra"]["stored_half"]
+    assert "optimizer" not in ck["extra"] and ck["extra"]["stored_int8"]
+    raw = load_checkpoint(tmp_path / "dst" / "itop_rpose.pt")["state_dict"]
+    assert raw["inp.weight"].dtype == torch.int8 and raw["inp.bias"].dtype == torch.float32
     assert set(load_variants(tmp_path / "dst", "itop")[0]) == {"rpose", "creg"}
-    np.testing.assert_allclose(shipped.predict(t), models["rpose"].predict(t), atol=2e-3)
+    np.testing.assert_allclose(shipped.predict(t), models["rpose"].predict(t), atol=5e-3)
+    args = _parser().parse_args(
+        ["ship-regressors", "--src", str(src), "--dst", str(tmp_path / "f16")]
+        + ["--precision", "float16"]
+    )
+    assert args.func(args) == 0
+    half, ck = load_regressor(tmp_path / "f16" / "itop_rpose.pt", return_checkpoint=True)
+    assert ck["extra"]["stored_half"] and "stored_int8" not in ck["extra"]
+    np.testing.assert_allclose(half.predict(t), models["rpose"].predict(t), atol=2e-3)
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["ship-regressors", "--precision", "int4"])
 
 
 def test_max_gap_argument_and_recorded_lift_options() -> None:
@@ -118,8 +132,16 @@ def test_train3d_lifts_with_the_prior_it_is_given(tmp_path) -> None:
 
 
 def test_evaluate_a_realistic_preset_with_the_shipped_regressors_of_its_setting(tmp_path) -> None:
-    from rposelib.experiments.regressors import evaluate_regressors  # evaluates (tiny set)
+    from rposelib.experiments.regressors import (
+        evaluate_regressors,  # evaluates (tiny set)
+        shipped_setting,
+    )
 
-    text = evaluate_regressors(preset="panoptic_v2", keypoints="gt", tiny=True, cache=tmp_path)
-    assert "embedded tiny panoptic_v2_test" not in text
-    assert "panoptic_test" in text and "data/regressor" in text
+    assert shipped_setting("itop_v2") == "itop" and shipped_setting("panoptic") == "panoptic"
+    assert shipped_setting("panoptic_v2") == "panoptic_v2"  # its own, Panoptic's joints
+    text = evaluate_regressors(preset="itop_v2", keypoints="gt", tiny=True, cache=tmp_path)
+    assert "embedded tiny itop_v2_test" not in text
+    assert "itop_test" in text and "data/regressor" in text
+    # no tiny set is labelled with Panoptic's joint definitions: refused, not misscored
+    with pytest.raises(ConfigError, match="panoptic_v2 regressors' joints"):
+        evaluate_regressors(preset="panoptic_v2", keypoints="gt", tiny=True, cache=tmp_path)

@@ -77,6 +77,8 @@ def test_reproduce_on_real_layouts(tmp_path):
     write_utd_npz(real, generate("itop", 40, seed=25))
     ref = generate("itop", 1, seed=26)[0]
     np.save(real / "ITOP_train_000000000053.npy", np.rint(ref.depth * 1000).astype(np.uint16))
+    pan_ref = generate("panoptic_v2", 1, seed=27)[0]  # a Kinect v2 stand-in: the realistic dome
+    fixtures.write_depth_mat(real / "panoptic_pose3_depth_02_000000000326.mat", pan_ref.depth)
     out = tmp_path / "build"
     argv = [
         "reproduce", "--smoke", "--no-notebooks", "--out", str(out),
@@ -91,6 +93,12 @@ def test_reproduce_on_real_layouts(tmp_path):
     if real_res["reference"]["ITOP_train_000000000053.npy"]["accepted"]:
         # the person found on the stand-in frame has limbs of a person's length
         assert real_res["reference_limb_errors"]["itop"]["mean_abs"] < 0.3
+    pan = real_res["reference"]["panoptic_pose3_depth_02_000000000326.mat"]
+    assert pan["standing"] == 1 and pan["accepted"] >= 1  # its 2 people are found
+    # both Panoptic settings measured on the same frame, against the same label lengths
+    errs = real_res["reference_limb_errors"]
+    assert {"itop", "panoptic", "panoptic_v2"} <= set(errs)
+    assert errs["panoptic_v2"]["mean_abs"] < errs["panoptic"]["mean_abs"]
     report = (out / "report" / "report.md").read_text()
     assert "## Real frames" in report and (out / "report" / "real_frames.png").is_file()
     assert "Limb lengths of the accepted people" in report

@@ -41,7 +41,7 @@ from rposelib.datasets.shards import load_tiny
 from rposelib.experiments.regressors import lift_options_of
 from rposelib.experiments.synthetic import SPLIT_SEEDS, synth_lifted_sets
 from rposelib.pose3d.pairs import LiftedSet, build_lifted_set, source_for
-from rposelib.pose3d.prior import LimbPrior, shipped_prior
+from rposelib.pose3d.prior import LimbPrior, shipped_prior, shipped_prior_path
 from rposelib.pose3d.regressor import (
     SHIPPED_DIR,
     VARIANTS,
@@ -215,7 +215,9 @@ def accuracy_rows(quick: bool) -> tuple[str, list[tuple[str, float, float]]]:
 
 
 def shipped_accuracy(
-    presets: tuple[str, ...] = ("itop", "panoptic"), n_test: int = 300, seed: int = 0
+    presets: tuple[str, ...] = ("itop", "panoptic", "panoptic_v2"),
+    n_test: int = 300,
+    seed: int = 0,
 ) -> str:
     """R-Pose mAP@10cm of every shipped regressor, float32 vs int8 hidden layers.
 
@@ -245,7 +247,7 @@ def shipped_accuracy(
         if not models:
             lines.append(f"| {preset} | (no shipped regressors) | | | | | | | |")
             continue
-        prior = LimbPrior.load(DATA_DIR / "prior" / f"{preset}_synth.npz")
+        prior = LimbPrior.load(shipped_prior_path(preset))
         source = source_for(next(iter(infos.values())), seed=seed)
         modes = tuple(sorted({VARIANTS[v]["lifting"] for v in models}))
         sets = synth_lifted_sets(

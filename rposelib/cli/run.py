@@ -29,7 +29,7 @@ from rposelib.cli.args import (
 )
 from rposelib.datasets.sources import open_source, parse_camera
 from rposelib.errors import RposeError
-from rposelib.pipeline import PIPELINE_VARIANTS, Pipeline
+from rposelib.pipeline import PIPELINE_SETTINGS, PIPELINE_VARIANTS, Pipeline
 from rposelib.pose2d.backends import BACKENDS
 from rposelib.pose3d.tracking import OneEuroParams, TrackerConfig
 from rposelib.runner import OUTPUTS, default_setting, run_source
@@ -92,9 +92,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--node", type=int_in(1, 10), default=1, help="Panoptic Kinect node (default 1)")
     p.add_argument(
         "--setting",
-        choices=("itop", "panoptic"),
+        choices=PIPELINE_SETTINGS,
         default=None,
-        help="which shipped prior and regressor (default: panoptic for 512x424 frames, else itop)",
+        help="which shipped prior and regressor (default: panoptic for 512x424 frames, else "
+        "itop; panoptic_v2: trained on the realistic world, joints as CMU Panoptic labels them)",
     )
     p.add_argument("--variant", choices=PIPELINE_VARIANTS, default="rpose")
     p.add_argument("--detector", type=existing_file, default=None, help="2D CNN checkpoint")

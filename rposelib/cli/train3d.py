@@ -42,6 +42,7 @@ from rposelib.experiments.regressors import (
     finetune_regressors,
     train_synthetic_regressors,
 )
+from rposelib.pipeline import PIPELINE_SETTINGS
 from rposelib.pose3d.lifting import MAX_LIFT_METRES, LiftOptions
 from rposelib.pose3d.regressor import CONFIG_RANGES, VARIANTS
 
@@ -202,7 +203,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--setting",
         default="itop",
-        choices=("itop", "panoptic"),
+        choices=PIPELINE_SETTINGS,
         help="with --init: prefix of shipped regressor files and fallback prior",
     )
     p.add_argument(

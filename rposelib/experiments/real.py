@@ -80,6 +80,7 @@ THRESHOLD = 0.10
 REFERENCE_LENGTHS: dict[str, dict[str, float]] = {
     "itop": dict(sk.ITOP_MEAN_LIMB_LENGTHS),
     "panoptic": dict(PANOPTIC_LABEL_LIMB_LENGTHS),
+    "panoptic_v2": dict(PANOPTIC_LABEL_LIMB_LENGTHS),
 }
 #: The limb families, side-free (``rposelib.skeleton.limb_family`` names).
 LIMB_FAMILIES: tuple[str, ...] = tuple(sk.ITOP_MEAN_LIMB_LENGTHS)
@@ -322,19 +323,24 @@ def real_frames_section(
             f"{len(utd)} frames)\n\n" + "\n".join(rows) + "\n\n" + "\n".join(parts) + "\n"
         )
     if refs:
-        pipes = {
-            s: Pipeline.from_pretrained("rpose", s, detector=det_path) for s in ("itop", "panoptic")
-        }
+        # panoptic_v2: the realistic-world regressors, measured on the Kinect v2 frames'
+        # limbs beside the first world's (same detector, so the same people are accepted)
+        settings = ("itop", "panoptic", "panoptic_v2")
+        pipes = {s: Pipeline.from_pretrained("rpose", s, detector=det_path) for s in settings}
         rows = ["| frame | sensor | accepted | standing |", "|---|---|---:|---:|"]
         results["reference"] = {}
-        joints: dict[str, list[np.ndarray]] = {"itop": [], "panoptic": []}
+        joints: dict[str, list[np.ndarray]] = {s: [] for s in settings}
         for r in refs:
-            pipe = pipes[_setting_of(r.camera)]
-            people = pipe(r.depth, r.camera)  # once: counted, drawn and measured
+            setting = _setting_of(r.camera)
+            people = pipes[setting](r.depth, r.camera)  # once: counted, drawn and measured
             name, found, standing = r.name, len(people), KNOWN_PEOPLE.get(r.name)
             results["reference"][name] = {"accepted": found, "standing": standing}
             rows.append(f"| {name} | {r.sensor} | {found} | {standing} |")
-            joints[_setting_of(r.camera)] += [p.joints3d for p in people]
+            joints[setting] += [p.joints3d for p in people]
+            if setting == "panoptic":
+                joints["panoptic_v2"] += [
+                    p.joints3d for p in pipes["panoptic_v2"](r.depth, r.camera)
+                ]
             kp = np.stack([p.joints2d for p in people]) if people else None
             frame = Frame(depth=r.depth, camera=r.camera, people=[])
             pics.append((frame, kp, f"{Path(name).stem}: {found} / {standing}"))
@@ -359,9 +365,9 @@ def real_frames_section(
             + f"\n\nFalse people: {false}.\n\n"
             "Limb lengths of the accepted people against each setting's label lengths "
             "(ITOP's means; the official prior fitted on real Panoptic poses, whose joints "
-            "follow Panoptic's definitions), relative error (`rpose bench real_limbs`):\n\n"
-            + "\n".join(limbs)
-            + "\n"
+            "follow Panoptic's definitions), relative error (`rpose bench real_limbs`). "
+            "`panoptic_v2` is the setting trained on the realistic world, whose joints "
+            "follow Panoptic's definitions:\n\n" + "\n".join(limbs) + "\n"
         )
     fig = plot_frames_grid([p[0] for p in pics], [p[1] for p in pics], [p[2] for p in pics])
     out = Path(out_dir) / "real_frames.png"

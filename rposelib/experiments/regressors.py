@@ -12,7 +12,7 @@ as functions:
 * :func:`evaluate_regressors` prints the Table 2 analogue (AP@10cm and MPJPE per
   body part, their means) for the lifted-only baseline and every variant found,
   on the synthetic test stream, the embedded tiny test set, or ITOP files.
-* :func:`ship_regressors` writes slim float16 copies to ``data/regressor/``.
+* :func:`ship_regressors` writes slim int8 (or float16) copies to ``data/regressor/``.
 
 Under ``torchrun`` (:mod:`rposelib.distributed`) the training functions join the
 process group; in :func:`train_synthetic_regressors` rank 0 makes (and caches) the
@@ -28,7 +28,7 @@ import torch
 
 from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint
-from rposelib.config import BUILD_DIR, DATA_DIR, is_smoke, torch_device
+from rposelib.config import BUILD_DIR, is_smoke, torch_device
 from rposelib.datasets.itop import ITOPDataset, itop_paths
 from rposelib.datasets.shards import frames_from_spec, load_tiny
 from rposelib.errors import ConfigError
@@ -42,7 +42,7 @@ from rposelib.pose3d.pairs import (
     make_source,
     source_for,
 )
-from rposelib.pose3d.prior import LimbPrior
+from rposelib.pose3d.prior import SHIPPED_PRIORS, LimbPrior, shipped_prior_path
 from rposelib.pose3d.regressor import SHIPPED_DIR, VARIANT_LABELS, VARIANTS, load_variants
 from rposelib.pose3d.train import (
     COMPACT,
@@ -64,6 +64,8 @@ __all__ = [
     "train_synthetic_regressors",
     "evaluate_regressors",
     "ship_regressors",
+    "shipped_setting",
+    "SHIP_PRECISIONS",
     "regressor_files",
     "finetune_regressors",
 ]
@@ -218,6 +220,15 @@ def train_synthetic_regressors(
         return text
 
 
+def shipped_setting(preset: str) -> str:
+    """The shipped regressor setting (``data/regressor/<setting>_<variant>.pt``) of a preset.
+
+    The preset's own when it has shipped regressors (:data:`SHIPPED_PRIORS`: ``itop``,
+    ``panoptic``, ``panoptic_v2``), else its setting's (``itop_v2`` -> ``itop``).
+    """
+    return preset if preset in SHIPPED_PRIORS else get_preset(preset).setting
+
+
 def evaluate_regressors(
     *,
     checkpoints: str | Path | None = None,
@@ -239,8 +250,9 @@ def evaluate_regressors(
             (default ``build/regressor`` if it has them, else the shipped
             ``data/regressor/<preset>_<variant>.pt``).
         setting: checkpoint prefix (``compact``, ``paper``).
-        preset: a synthetic preset (``"itop"``, ``"panoptic"``, ``"panoptic_v2"``, ...); its
-            setting names the shipped files, prior and tiny test set used by default.
+        preset: a synthetic preset (``"itop"``, ``"panoptic"``, ``"panoptic_v2"``, ...);
+            :func:`shipped_setting` names the shipped files, prior and tiny test set used
+            by default (``itop_v2`` uses the ``itop`` ones).
         seed: seed of the synthetic test stream (as in training).
         keypoints, detector: the 2D source (``"auto"`` = the one the models were trained with).
         n_test: synthetic test frames.
@@ -249,7 +261,7 @@ def evaluate_regressors(
         max_frames: limit of ITOP frames.
         cache: pair cache folder.
     """
-    kind = get_preset(preset).setting  # "itop" / "panoptic": the shipped files' prefix
+    kind = shipped_setting(preset)  # the shipped files' prefix
     if checkpoints:
         folder = Path(checkpoints)
     elif any(DEFAULT_OUT.glob(f"{setting}-*.pt")):
@@ -266,7 +278,7 @@ def evaluate_regressors(
         )
     prior_path = folder / "prior.npz"
     if not prior_path.is_file():
-        prior_path = DATA_DIR / "prior" / f"{kind}_synth.npz"
+        prior_path = shipped_prior_path(kind)
     prior = LimbPrior.load(prior_path)
     if keypoints == "auto" and not detector:
         # the 2D source the models were trained with
@@ -282,6 +294,12 @@ def evaluate_regressors(
             frames = [ds[i] for i in range(n)]
             title = f"ITOP side test ({n} frames) from {itop}"
         else:
+            if kind not in ("itop", "panoptic"):
+                raise ConfigError(
+                    f"no embedded tiny test set has the {kind} regressors' joints (the tiny "
+                    "sets are labelled with the first world's ITOP anatomy); evaluate them on "
+                    f"the synthetic {preset} test stream (without --tiny)"
+                )
             frames = load_tiny(f"{kind}_test")
             title = f"embedded tiny {kind}_test ({len(frames)} frames)"
         key = {
@@ -322,13 +340,25 @@ def evaluate_regressors(
     return text
 
 
+#: How ``rpose ship-regressors`` may store the Linear weights.
+SHIP_PRECISIONS = ("int8", "float16")
+
+
 def ship_regressors(
     src: str | Path = DEFAULT_OUT,
     dst: str | Path = SHIPPED_DIR,
     setting: str = "compact",
     preset: str = "itop",
+    precision: str = "int8",
 ) -> list[Path]:
-    """Write slim float16 copies of ``src/<setting>-<v>.pt`` as ``dst/<preset>_<v>.pt``."""
+    """Write slim copies of ``src/<setting>-<v>.pt`` as ``dst/<preset>_<v>.pt``.
+
+    Args:
+        precision: ``"int8"`` (one scale per weight row, a quarter of float32) or
+            ``"float16"`` (half); see :func:`~rposelib.pose3d.train.strip_training_state`.
+    """
+    if precision not in SHIP_PRECISIONS:
+        raise ConfigError(f"precision must be one of {SHIP_PRECISIONS}, got {precision!r}")
     src, dst = Path(src), Path(dst)
     dst.mkdir(parents=True, exist_ok=True)
     written = []
@@ -336,8 +366,8 @@ def ship_regressors(
         p = src / f"{setting}-{v}.pt"
         if p.is_file():
             out = dst / f"{preset}_{v}.pt"
-            strip_training_state(p, out, half=True)
-            print(f"{p} -> {out} ({out.stat().st_size / 1e6:.2f} MB)")
+            strip_training_state(p, out, half=precision == "float16", int8=precision == "int8")
+            print(f"{p} -> {out} ({precision}, {out.stat().st_size / 1e6:.2f} MB)")
             written.append(out)
     return written
 
@@ -347,7 +377,7 @@ def regressor_files(folder: str | Path, setting: str = "itop") -> tuple[dict[str
 
     ``compact-<variant>.pt`` (``rpose train3d``'s naming) or ``<setting>_<variant>.pt``
     (``data/regressor``'s); the prior is ``prior.npz`` beside them, else the shipped
-    ``data/prior/<setting>_synth.npz``.
+    shipped prior of the setting (:func:`~rposelib.pose3d.prior.shipped_prior_path`).
 
     Returns:
         ``(variant -> path, prior path)``.
@@ -360,7 +390,7 @@ def regressor_files(folder: str | Path, setting: str = "itop") -> tuple[dict[str
                 found[v] = folder / name
                 break
     prior = folder / "prior.npz"
-    return found, prior if prior.is_file() else DATA_DIR / "prior" / f"{setting}_synth.npz"
+    return found, prior if prior.is_file() else shipped_prior_path(setting)
 
 
 def finetune_regressors(

@@ -78,6 +78,8 @@ __all__ = [
     "PRIOR_FORMAT",
     "DEFAULT_PRIOR_PATH",
     "shipped_prior",
+    "shipped_prior_path",
+    "SHIPPED_PRIORS",
     "check_points",
 ]
 
@@ -87,6 +89,16 @@ PRIOR_FORMAT = "rposelib-limb-prior-v1"
 #: Where the small prior fitted on the embedded synthetic ITOP-like training
 #: shard lives (see data/README.md).
 DEFAULT_PRIOR_PATH = DATA_DIR / "prior" / "itop_synth.npz"
+
+#: The ``data/prior/`` file each shipped regressor setting lifts with. The 2D CNN's
+#: landmarks follow ITOP's anatomy in every setting, so ``panoptic_v2`` (regressors
+#: trained on the realistic world whose outputs follow Panoptic's joint definitions)
+#: lifts with the Panoptic setting's ITOP-anatomy prior, as its training pairs were.
+SHIPPED_PRIORS: dict[str, str] = {
+    "itop": "itop_synth.npz",
+    "panoptic": "panoptic_synth.npz",
+    "panoptic_v2": "panoptic_synth.npz",
+}
 
 #: Shortest limb (metres) that defines a direction; shorter limbs are skipped
 #: when fitting and fall back to the marginal mean when conditioning.
@@ -654,7 +666,13 @@ def check_points(points: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, 
     return pts, det
 
 
+def shipped_prior_path(name: str) -> Path:
+    """The ``data/prior/`` file of a setting (or preset): :data:`SHIPPED_PRIORS`, else
+    ``<name>_synth.npz`` (which may not exist)."""
+    return DATA_DIR / "prior" / SHIPPED_PRIORS.get(name, f"{name}_synth.npz")
+
+
 def shipped_prior(preset: str = "itop") -> LimbPrior | None:
-    """The limb prior shipped in ``data/prior/<preset>_synth.npz`` (None if absent)."""
-    path = DATA_DIR / "prior" / f"{preset}_synth.npz"
+    """The limb prior shipped for a setting or preset (None if absent)."""
+    path = shipped_prior_path(preset)
     return LimbPrior.load(path) if path.is_file() else None

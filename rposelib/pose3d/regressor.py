@@ -78,6 +78,8 @@ __all__ = [
     "fast_regressor",
     "save_regressor",
     "load_regressor",
+    "quantize_rows",
+    "dequantize_rows",
     "load_variants",
     "SHIPPED_DIR",
     "parameter_summary",
@@ -665,6 +667,59 @@ def save_regressor(
     )
 
 
+#: Suffix of the per-row scale stored beside an int8 weight (``<name>`` + this).
+INT8_SCALE_SUFFIX = ".int8_scale"
+
+
+def quantize_rows(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Every 2-D float weight as int8 with one float32 scale per output row.
+
+    ``W[i] ≈ q[i] * scale[i]`` with ``scale[i] = max_j |W[i, j]| / 127`` (1 for a zero
+    row) and ``q = round(W / scale)``: each weight is off by at most half a step of
+    its row's largest weight. Other tensors (biases, batch-norm buffers, the
+    standardisation statistics) are kept as they are. The scale of ``<name>`` is
+    stored as ``<name>.int8_scale``; :func:`dequantize_rows` undoes it.
+    """
+
+    out: dict[str, torch.Tensor] = {}
+    for k, t in state_dict.items():
+        if t.is_floating_point() and t.ndim == 2 and not k.endswith(("mean", "std")):
+            w = t.float()
+            scale = w.abs().amax(dim=1) / 127.0
+            scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+            out[k] = torch.round(w / scale[:, None]).clamp_(-127, 127).to(torch.int8)
+            out[k + INT8_SCALE_SUFFIX] = scale.float()
+        else:
+            out[k] = t
+    return out
+
+
+def dequantize_rows(
+    state_dict: dict[str, torch.Tensor], where: str = "state_dict"
+) -> dict[str, torch.Tensor]:
+    """Float32 weights from :func:`quantize_rows`' int8 ones (a no-op without int8).
+
+    Raises:
+        CheckpointError: an int8 weight without its scale, or a scale of another shape.
+    """
+
+    if not any(t.dtype == torch.int8 for t in state_dict.values()):
+        return state_dict
+    out = {k: t for k, t in state_dict.items() if not k.endswith(INT8_SCALE_SUFFIX)}
+    for k, t in state_dict.items():
+        if t.dtype != torch.int8:
+            continue
+        scale = state_dict.get(k + INT8_SCALE_SUFFIX)
+        if scale is None or scale.shape != (t.shape[0],) or not scale.is_floating_point():
+            got = "missing" if scale is None else f"{tuple(scale.shape)} {scale.dtype}"
+            raise CheckpointError(
+                f"{where}[{k}]: an int8 weight of shape {tuple(t.shape)} needs a float scale "
+                f"{k + INT8_SCALE_SUFFIX!r} of shape ({t.shape[0]},); got {got}"
+            )
+        out[k] = t.float() * scale.float()[:, None]
+    return out
+
+
 def load_regressor(
     path: str | os.PathLike, variant: str | None = None, return_checkpoint: bool = False
 ) -> PoseRegressor | tuple[PoseRegressor, dict[str, Any]]:
@@ -699,7 +754,7 @@ def load_regressor(
         )
     model = PoseRegressor(cfg)
     try:
-        model.load_state_dict(ckpt["state_dict"])
+        model.load_state_dict(dequantize_rows(ckpt["state_dict"], f"{path} [state_dict]"))
     except RuntimeError as exc:
         raise CheckpointError(
             f"{path}: weights do not fit a {cfg.variant} regressor of width {cfg.width}, "

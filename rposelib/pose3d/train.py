@@ -69,6 +69,7 @@ from rposelib.pose3d.regressor import (
     Standardizer,
     fit_standardizer,
     load_regressor,
+    quantize_rows,
     save_regressor,
 )
 from rposelib.skeleton import FLIP_PERM, TORSO
@@ -457,23 +458,30 @@ def train_regressor(
 
 
 def strip_training_state(
-    src: str | os.PathLike, dst: str | os.PathLike, half: bool = False
+    src: str | os.PathLike, dst: str | os.PathLike, half: bool = False, int8: bool = False
 ) -> Path:
     """Copy a regressor checkpoint without optimiser state (for shipping).
 
     Args:
-        src: a checkpoint written by :func:`train_regressor`.
+        src: a checkpoint written by :func:`train_regressor` (or a slim copy).
         dst: where to write the slim copy.
         half: store the Linear weights as float16 (halves the size; loading casts back
             to float32).
+        int8: store the Linear weights as int8 with one float32 scale per output row
+            (:func:`~rposelib.pose3d.regressor.quantize_rows`; a quarter of the float32
+            size, the rounding error at most half a step of each row's largest weight;
+            loading dequantises). Takes precedence over ``half``.
     """
 
     ck = load_checkpoint(src, kind="regressor")
     extra = dict(ck.get("extra") or {})
-    for k in ("optimizer", "scheduler", "torch_rng", "shuffle_rng"):
+    for k in ("optimizer", "scheduler", "torch_rng", "shuffle_rng", "stored_half", "stored_int8"):
         extra.pop(k, None)
     sd = ck["state_dict"]
-    if half:
+    if int8:
+        sd = quantize_rows(sd)
+        extra["stored_int8"] = True
+    elif half:
         sd = {k: (t.half() if t.is_floating_point() and t.ndim == 2 else t) for k, t in sd.items()}
         extra["stored_half"] = True
     return save_checkpoint(
