@@ -55,7 +55,7 @@ def test_on_frames_in_the_real_layout_it_measures_the_people_found(tmp_path):
     # the shipped ITOP-setting pipeline finds its person and the table says how long its limbs are
     f = make_frame("itop", 0, 1)
     np.save(tmp_path / "ITOP_test_0.npy", np.round(f.depth * 1000).astype(np.uint16))
-    text = real_limbs.run(real=tmp_path, panoptic=())
+    text = real_limbs.run(real=tmp_path, panoptic=(), panoptic_v2=())
     assert "### itop setting: 1 real frames" in text
     assert "shipped (1 people)" in text
     row = next(line for line in text.splitlines() if line.startswith("| Hip-Knee |"))
@@ -63,3 +63,23 @@ def test_on_frames_in_the_real_layout_it_measures_the_people_found(tmp_path):
     truth = family_lengths([np.asarray(f.joints3d()[0], np.float64)])["Hip-Knee"]
     assert abs(got - truth) < 0.05
     assert "panoptic setting" not in text
+
+
+def test_the_panoptic_v2_setting_is_measured_on_the_kinect_v2_frames(tmp_path):
+    # a realistic Panoptic-like frame stored as the real Panoptic .mat files are (metres):
+    # both Panoptic settings find its people; the panoptic_v2 regressors, trained on labels
+    # with Panoptic's definitions, come closer to the real Panoptic limb lengths
+    from rposelib.synth import generate
+    from rposelib.testing.layouts import write_depth_mat
+
+    f = generate("panoptic_v2", 1, seed=27)[0]
+    write_depth_mat(tmp_path / "panoptic_depth_00.mat", f.depth)
+    text = real_limbs.run(real=tmp_path, itop=())
+    assert "### panoptic setting: 1 real frames" in text
+    assert "### panoptic_v2 setting: 1 real frames" in text
+    means = [
+        float(line.split("|")[3].strip(" *%"))
+        for line in text.splitlines()
+        if line.startswith("| **mean abs. error**")
+    ]
+    assert len(means) == 2 and means[1] < means[0]

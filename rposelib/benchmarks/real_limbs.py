@@ -12,14 +12,16 @@ R-Pose accepts, against the setting's reference:
   (:data:`rposelib.synth.labels.PANOPTIC_LABEL_LIMB_LENGTHS`), whose joints follow
   Panoptic's definitions (BodyCenter torso, ear-midpoint head).
 
-and the mean absolute relative error over the eight families. Model sets are
+and the mean absolute relative error over the eight families. The ``panoptic_v2`` setting
+(regressors trained on the realistic world, Panoptic's joint definitions) is measured on
+the Panoptic frames against the same reference. Model sets are
 ``[LABEL=]DETECTOR[,REGRESSOR_DIR]`` (``shipped`` = the shipped detector; a folder
 of ``rpose train3d`` checkpoints or of shipped ones), each given for one setting.
 
 Usage::
 
     .venv/bin/python -m rposelib.benchmarks.real_limbs [--real DIR] \\
-        [--itop MODELS ...] [--panoptic MODELS ...]
+        [--itop MODELS ...] [--panoptic MODELS ...] [--panoptic-v2 MODELS ...]
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 __all__ = ["run"]
 
 #: Which real sensor group each setting's frames come from.
-SENSOR_OF = {"itop": "xtion", "panoptic": "kinect_v2"}
+SENSOR_OF = {"itop": "xtion", "panoptic": "kinect_v2", "panoptic_v2": "kinect_v2"}
 
 
 def _people(models: ModelSet, frames: Sequence) -> list[np.ndarray]:
@@ -67,6 +69,7 @@ def run(
     real: str | os.PathLike | None = None,
     itop: Sequence[str] = ("shipped",),
     panoptic: Sequence[str] = ("shipped",),
+    panoptic_v2: Sequence[str] = ("shipped",),
 ) -> str:
     """Measure every model set on its setting's real frames; returns the tables as Markdown.
 
@@ -84,7 +87,8 @@ def run(
         "the detector. People accepted per setting in the column heads.",
         "",
     ]
-    for setting, texts in (("itop", itop), ("panoptic", panoptic)):
+    groups = (("itop", itop), ("panoptic", panoptic), ("panoptic_v2", panoptic_v2))
+    for setting, texts in groups:
         frames = [r for r in refs if r.sensor == SENSOR_OF[setting]]
         if not frames or not texts:
             continue
@@ -122,9 +126,19 @@ def main() -> None:
     ap.add_argument(
         "--panoptic", nargs="*", default=["shipped"], help="model sets, Panoptic setting"
     )
+    ap.add_argument(
+        "--panoptic-v2",
+        nargs="*",
+        default=["shipped"],
+        help="model sets, panoptic_v2 setting (the realistic world, Panoptic's joints)",
+    )
     args = ap.parse_args()
     try:
-        print(run(real=args.real, itop=args.itop, panoptic=args.panoptic))
+        print(
+            run(
+                real=args.real, itop=args.itop, panoptic=args.panoptic, panoptic_v2=args.panoptic_v2
+            )
+        )
     except ConfigError as e:
         raise SystemExit(f"rpose bench real_limbs: {e}") from None
 
