@@ -27,8 +27,8 @@ from pathlib import Path
 
 from rposelib.config import BUILD_DIR, torch_device
 from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS
-from rposelib.errors import RposeError
-from rposelib.synth.scene import PRESETS
+from rposelib.errors import ConfigError, RposeError
+from rposelib.synth.scene import PRESETS, get_preset
 
 __all__ = [
     "int_in",
@@ -221,15 +221,20 @@ def frame_spec(text: str) -> str:
 
 
 def synth_spec(text: str) -> str:
-    """Synthetic frames made on the fly, ``PRESET:N[,PRESET:N...]`` (e.g. ``itop:4000``);
+    """Synthetic frames made on the fly, ``PRESET:N[,PRESET:N...]`` (e.g. ``itop:4000``,
+    ``panoptic_v2@itop:500``: any name :func:`~rposelib.synth.scene.get_preset` knows);
     returned as given."""
     parts = [part.strip() for part in nonempty(text).split(",") if part.strip()]
     for part in parts:
         preset, colon, n = part.partition(":")
-        if not colon or preset.strip() not in PRESETS:
+        try:
+            known = bool(colon) and bool(get_preset(preset.strip()))
+        except ConfigError:
+            known = False
+        if not known:
             raise argparse.ArgumentTypeError(
-                f"bad item {part!r}; expected PRESET:N with a preset of {sorted(PRESETS)}, "
-                "e.g. itop:2000"
+                f"bad item {part!r}; expected PRESET:N with a preset of {sorted(PRESETS)} "
+                "or a realistic one as NAME@JOINTS (e.g. panoptic_v2@itop), e.g. itop:2000"
             )
         try:
             positive_int(n)
