@@ -300,3 +300,33 @@ def test_int8_checkpoint_loads_close_and_refuses_a_missing_scale(tmp_path) -> No
     )
     with pytest.raises(CheckpointError, match=r"bad.pt \[state_dict\]\[inp.weight\].*scale"):
         load_regressor(tmp_path / "bad.pt")
+
+
+def test_dequantize_refuses_malformed_int8_tensors() -> None:
+    q = quantize_rows({"fc.weight": torch.ones(3, 4)})
+    key = "fc.weight.int8_scale"
+    cases = {
+        "only 2-D": {"fc.weight": torch.ones(3, dtype=torch.int8), key: q[key]},
+        "positive scale": {**q, key: torch.tensor([1.0, float("nan"), 1.0])},
+        "no int8 weight": {"fc.weight": torch.ones(3, 4), key: torch.ones(3)},
+    }
+    for msg, sd in cases.items():
+        with pytest.raises(CheckpointError, match=msg):
+            dequantize_rows(sd, "x.pt [state_dict]")
+
+
+def test_shipping_flags_say_what_the_file_holds(tmp_path) -> None:
+    from rposelib.checkpoints import load_checkpoint
+    from rposelib.pose3d.train import strip_training_state
+
+    lifted, target = _poses(30)
+    m = build_regressor("rpose", width=16, num_blocks=1, stats=fit_standardizer(lifted, target))
+    p = save_regressor(tmp_path / "r.pt", m)
+    q = strip_training_state(p, tmp_path / "q.pt", int8=True)
+    extra = load_checkpoint(strip_training_state(q, tmp_path / "copy.pt"))["extra"]
+    assert extra.get("stored_int8") and not extra.get("stored_half")  # a plain copy stays int8
+    h = load_checkpoint(strip_training_state(q, tmp_path / "h.pt", half=True))
+    assert h["extra"].get("stored_half") and not h["extra"].get("stored_int8")
+    sd = h["state_dict"]
+    assert sd["inp.weight"].dtype == torch.float16 and sd["in_mean"].dtype == torch.float32
+    assert not any(k.endswith(".int8_scale") for k in sd)

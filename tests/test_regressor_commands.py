@@ -84,8 +84,9 @@ def test_load_variants_and_ship(tmp_path) -> None:
     half, ck = load_regressor(tmp_path / "f16" / "itop_rpose.pt", return_checkpoint=True)
     assert ck["extra"]["stored_half"] and "stored_int8" not in ck["extra"]
     np.testing.assert_allclose(half.predict(t), models["rpose"].predict(t), atol=2e-3)
-    with pytest.raises(SystemExit):
-        _parser().parse_args(["ship-regressors", "--precision", "int4"])
+    with pytest.raises(SystemExit) as e:
+        _parser().parse_args(["ship-regressors", "--src", str(src), "--precision", "int4"])
+    assert e.value.code == 2
 
 
 def test_max_gap_argument_and_recorded_lift_options() -> None:

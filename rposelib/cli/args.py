@@ -227,14 +227,17 @@ def synth_spec(text: str) -> str:
     parts = [part.strip() for part in nonempty(text).split(",") if part.strip()]
     for part in parts:
         preset, colon, n = part.partition(":")
-        try:
-            known = bool(colon) and bool(get_preset(preset.strip()))
-        except ConfigError:
-            known = False
-        if not known:
+        why = "" if colon else "no ':N'"
+        if colon:
+            try:
+                get_preset(preset.strip())
+            except ConfigError as exc:
+                why = str(exc)
+        if why:
             raise argparse.ArgumentTypeError(
-                f"bad item {part!r}; expected PRESET:N with a preset of {sorted(PRESETS)} "
-                "or a realistic one as NAME@JOINTS (e.g. panoptic_v2@itop), e.g. itop:2000"
+                f"bad item {part!r} ({why}); expected PRESET:N with a preset of "
+                f"{sorted(PRESETS)} or a realistic one as NAME@JOINTS (e.g. panoptic_v2@itop), "
+                "e.g. itop:2000"
             )
         try:
             positive_int(n)

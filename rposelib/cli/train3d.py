@@ -221,9 +221,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--prior",
         type=existing_file,
         default=None,
-        help="limb prior (.npz) to lift and fill the pairs with (default: the shipped "
-        "data/prior/<preset>_synth.npz, else one fitted on the preset's labels); e.g. the "
-        "ITOP-anatomy data/prior/panoptic_synth.npz for panoptic_v2, whose labels follow "
-        "Panoptic's definitions while the detector's landmarks follow ITOP's",
+        help="limb prior (.npz) to lift and fill the pairs with (default: the shipped prior "
+        "of the preset's name, else one fitted on the preset's labels; panoptic_v2, whose "
+        "labels follow Panoptic's definitions while the detector's landmarks follow ITOP's, "
+        "lifts with the ITOP-anatomy data/prior/panoptic_synth.npz)",
     )
     p.set_defaults(func=_cmd)

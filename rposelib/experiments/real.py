@@ -142,7 +142,7 @@ class ModelSet:
         regressors: folder of ``compact-<variant>.pt`` files (``rpose train3d``)
             with their ``prior.npz``, or of ``<setting>_<variant>.pt`` files
             (``data/regressor``, prior from ``data/prior``); None = the shipped ones.
-        setting: ``"itop"`` or ``"panoptic"``, the shipped files' prefix.
+        setting: one of :data:`~rposelib.pipeline.PIPELINE_SETTINGS`, the shipped files' prefix.
     """
 
     label: str

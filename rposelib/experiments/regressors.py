@@ -143,7 +143,8 @@ def train_synthetic_regressors(
         detector: a 2D detector checkpoint (default: the shipped one).
         lift_options: how to lift (None = ``LiftOptions()``).
         prior: limb prior file (``.npz``) the pairs are lifted and filled with (None = the
-            shipped ``data/prior/<preset>_synth.npz``, else one fitted on the preset's labels).
+            shipped prior of the preset's name, :func:`~rposelib.pose3d.prior.shipped_prior`,
+            else one fitted on the preset's labels).
         cache: pair cache folder.
         out: checkpoint folder.
         resume: continue from checkpoints already in ``out``.

@@ -261,8 +261,10 @@ def prepare_synth_experiment(
     Seeds: train ``seed + 11``, val ``seed + 12``, test ``seed + 13`` (:data:`SPLIT_SEEDS`;
     streams of ``rposelib.synth`` disjoint from each other and from the embedded tiny sets,
     which use seeds 1-4). The limb prior is ``prior`` if given, else the shipped
-    ``data/prior/<preset>_synth.npz`` (the one the pipeline uses), else one fitted on
-    ``n_prior`` frames of seed ``seed + 100``. ``lift_options`` say how
+    prior of the preset's name (:func:`~rposelib.pose3d.prior.shipped_prior`, the one the
+    pipeline uses: ``panoptic_v2`` lifts with the ITOP-anatomy ``panoptic_synth.npz``, as
+    its detector's landmarks follow ITOP's), else one fitted on ``n_prior`` frames of seed
+    ``seed + 100`` (e.g. ``itop_v2``). ``lift_options`` say how
     to lift (:class:`~rposelib.pose3d.lifting.LiftOptions`; None = ``LiftOptions()``,
     ``LiftOptions.plain()`` = the paper's plain lifting). Cached under ``cache_dir`` (default
     ``build/pairs``) keyed by every input, so a second call is a load.

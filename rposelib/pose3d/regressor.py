@@ -697,18 +697,26 @@ def quantize_rows(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
 def dequantize_rows(
     state_dict: dict[str, torch.Tensor], where: str = "state_dict"
 ) -> dict[str, torch.Tensor]:
-    """Float32 weights from :func:`quantize_rows`' int8 ones (a no-op without int8).
+    """Float32 weights from :func:`quantize_rows`' int8 ones (a no-op without either).
 
     Raises:
-        CheckpointError: an int8 weight without its scale, or a scale of another shape.
+        CheckpointError: an int8 tensor that is not 2-D, an int8 weight without its
+            scale, a scale of another shape or with values that are not finite and
+            positive, or a scale without its weight.
     """
 
-    if not any(t.dtype == torch.int8 for t in state_dict.values()):
+    scales = {k for k in state_dict if k.endswith(INT8_SCALE_SUFFIX)}
+    if not scales and not any(t.dtype == torch.int8 for t in state_dict.values()):
         return state_dict
-    out = {k: t for k, t in state_dict.items() if not k.endswith(INT8_SCALE_SUFFIX)}
+    out = {k: t for k, t in state_dict.items() if k not in scales}
     for k, t in state_dict.items():
         if t.dtype != torch.int8:
             continue
+        if t.ndim != 2:
+            raise CheckpointError(
+                f"{where}[{k}]: an int8 tensor of shape {tuple(t.shape)}; only 2-D Linear "
+                "weights are stored as int8 rows"
+            )
         scale = state_dict.get(k + INT8_SCALE_SUFFIX)
         if scale is None or scale.shape != (t.shape[0],) or not scale.is_floating_point():
             got = "missing" if scale is None else f"{tuple(scale.shape)} {scale.dtype}"
@@ -716,7 +724,16 @@ def dequantize_rows(
                 f"{where}[{k}]: an int8 weight of shape {tuple(t.shape)} needs a float scale "
                 f"{k + INT8_SCALE_SUFFIX!r} of shape ({t.shape[0]},); got {got}"
             )
+        if not bool((torch.isfinite(scale) & (scale > 0)).all()):
+            raise CheckpointError(
+                f"{where}[{k + INT8_SCALE_SUFFIX}]: holds NaN, inf or values <= 0; expected "
+                "one positive scale per row"
+            )
         out[k] = t.float() * scale.float()[:, None]
+    int8 = {k for k, t in state_dict.items() if t.dtype == torch.int8}
+    orphans = sorted(k for k in scales if k[: -len(INT8_SCALE_SUFFIX)] not in int8)
+    if orphans:
+        raise CheckpointError(f"{where}: scales {orphans} have no int8 weight beside them")
     return out
 
 

@@ -67,6 +67,7 @@ from rposelib.pose3d.regressor import (
     PoseRegressor,
     RegressorConfig,
     Standardizer,
+    dequantize_rows,
     fit_standardizer,
     load_regressor,
     quantize_rows,
@@ -457,6 +458,11 @@ def train_regressor(
     return model, history
 
 
+def _is_weight(key: str, t: torch.Tensor) -> bool:
+    """A 2-D float Linear weight (not one of the (J, 3) standardisation buffers)."""
+    return t.is_floating_point() and t.ndim == 2 and not key.endswith(("mean", "std"))
+
+
 def strip_training_state(
     src: str | os.PathLike, dst: str | os.PathLike, half: bool = False, int8: bool = False
 ) -> Path:
@@ -479,10 +485,14 @@ def strip_training_state(
         extra.pop(k, None)
     sd = ck["state_dict"]
     if int8:
-        sd = quantize_rows(sd)
-        extra["stored_int8"] = True
+        sd = quantize_rows(dequantize_rows(sd, f"{src} [state_dict]"))
     elif half:
-        sd = {k: (t.half() if t.is_floating_point() and t.ndim == 2 else t) for k, t in sd.items()}
+        sd = dequantize_rows(sd, f"{src} [state_dict]")
+        sd = {k: (t.half() if _is_weight(k, t) else t) for k, t in sd.items()}
+    # the flags say what the file holds, whatever the source held
+    if any(t.dtype == torch.int8 for t in sd.values()):
+        extra["stored_int8"] = True
+    elif any(t.dtype == torch.float16 for t in sd.values()):
         extra["stored_half"] = True
     return save_checkpoint(
         dst,

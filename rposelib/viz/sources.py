@@ -78,7 +78,7 @@ def pipeline_predictions(
     Args:
         frames: frames of one camera.
         variant: pipeline variant (``"rpose"``, ``"creg"``, ...).
-        setting: which shipped checkpoints (``"itop"`` or ``"panoptic"``).
+        setting: which shipped checkpoints (one of :data:`~rposelib.pipeline.PIPELINE_SETTINGS`).
         gate: matching gate, metres (see :func:`rposelib.viz.browse.align_predictions`).
 
     Returns:
