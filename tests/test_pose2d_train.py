@@ -170,6 +170,18 @@ def test_publish_detector(samples, tmp_path):
     assert ck["trained_on"]["stage"] == "test" and "optimizer" not in ck["extra"]
     det = Detector.from_checkpoint(tmp_path / "pub.pt")
     assert det.params.to_dict() == res["grouping"] and det.flip_test == res["flip_test"]
+    # a new input scale, untuned: the weights, grouping, flip test and tuning record stay
+    again = publish_detector(tmp_path / "pub.pt", tmp_path / "s.pt", input_scale=0.55)
+    ck2 = load_checkpoint(tmp_path / "s.pt", kind="pose2d")
+    assert again["input_scale"] == ck2["config"]["input_scale"] == 0.55
+    assert ck2["trained_on"]["input_scale_set"] == {"from": det.input_scale, "to": 0.55}
+    assert ck2["config"]["grouping"] == ck["config"]["grouping"]
+    assert ck2["extra"]["grouping_tuning"] == ck["extra"]["grouping_tuning"]
+    for k, t in ck["state_dict"].items():
+        assert torch.equal(t, ck2["state_dict"][k])
+    assert Detector.from_checkpoint(tmp_path / "s.pt").input_scale == 0.55
+    with pytest.raises(ConfigError, match="input_scale"):
+        publish_detector(tmp_path / "pub.pt", tmp_path / "x.pt", input_scale=5.0)
 
 
 def _max_diff(a: torch.nn.Module | dict, b: torch.nn.Module | dict) -> float:

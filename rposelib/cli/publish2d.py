@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from rposelib.cli.args import existing_file, nonnegative_int, output_file, seed
+from rposelib.cli.args import existing_file, float_in, nonnegative_int, output_file, seed
 from rposelib.errors import RposeError
 from rposelib.experiments.detectors import publish_detector
 from rposelib.synth.scene import get_preset
@@ -31,10 +31,11 @@ def _cmd(args: argparse.Namespace) -> int:
         tune_frames=args.tune_frames,
         tune_seed=args.tune_seed,
         presets=tuple(args.presets),
+        input_scale=args.input_scale,
     )
     print(
-        f"wrote {args.dst}: grouping {res['grouping']}, flip test {res['flip_test']}, "
-        f"tuning-frame F {res['val_f']}"
+        f"wrote {args.dst}: input scale {res['input_scale']}, grouping {res['grouping']}, "
+        f"flip test {res['flip_test']}, tuning-frame F {res['val_f']}"
     )
     return 0
 
@@ -58,5 +59,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=["itop", "panoptic"],
         help="synthetic presets of the tuning frames (e.g. itop_v2 panoptic_v2@itop for a "
         "detector of the realistic world)",
+    )
+    p.add_argument(
+        "--input-scale",
+        type=float_in(0.1, 2.0),
+        default=None,
+        help="resize factor of the depth before the CNN in the published copy (default: the "
+        "checkpoint's)",
     )
     p.set_defaults(func=_cmd)

@@ -172,6 +172,7 @@ def publish_detector(
     notes: dict[str, Any] | None = None,
     flip_options: Sequence[bool] = (False, True),
     presets: Sequence[str] = ("itop", "panoptic"),
+    input_scale: float | None = None,
 ) -> dict[str, Any]:
     """Publish a trained pose2d checkpoint: model only, optionally tuned grouping thresholds.
 
@@ -186,9 +187,12 @@ def publish_detector(
         notes: merged into the checkpoint's ``trained_on``.
         flip_options: flip-test settings tried when tuning.
         presets: synthetic presets of the tuning frames.
+        input_scale: if given, the factor the depth is resized by before the CNN in the
+            published copy (and while tuning), instead of the checkpoint's; recorded in
+            ``trained_on["input_scale_set"]`` with the one it replaced.
 
     Returns:
-        ``{"grouping", "flip_test", "val_f" (per preset), "tuning"}``.
+        ``{"input_scale", "grouping", "flip_test", "val_f" (per preset), "tuning"}``.
     """
     ck = load_checkpoint(src, kind="pose2d")
     det = Detector.from_checkpoint(src)
@@ -196,6 +200,11 @@ def publish_detector(
     table: list[tuple[dict[str, Any], float]] = []
     val_f: dict[str, float] = {}
     prov = dict(ck.get("trained_on") or {})
+    if input_scale is not None:
+        if not 0.1 <= float(input_scale) <= 2.0:
+            raise ConfigError(f"input_scale must lie in [0.1, 2.0], got {input_scale!r}")
+        prov["input_scale_set"] = {"from": config.get("input_scale"), "to": float(input_scale)}
+        config["input_scale"] = det.input_scale = float(input_scale)
     if tune_frames > 0:
         frames = {p: list(synth_frames(p, tune_frames, tune_seed, False)) for p in presets}
         best_mean = -1.0
@@ -218,11 +227,13 @@ def publish_detector(
         }
     prov.update(notes or {})
     extra = {k: v for k, v in (ck.get("extra") or {}).items() if k != "optimizer"}
-    extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
+    if table:  # a copy that was not tuned keeps the record of the tuning it had
+        extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
     save_checkpoint(
         dst, ck["model"], config, ck["state_dict"], trained_on=prov, extra=extra, kind="pose2d"
     )
     return {
+        "input_scale": config.get("input_scale"),
         "grouping": config["grouping"],
         "flip_test": bool(config.get("flip_test", False)),
         "val_f": val_f,
