@@ -41,10 +41,9 @@ from rposelib.config import DATA_DIR, torch_device
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
 from rposelib.metrics import PartTable, frame_errors
-from rposelib.pose2d.detector import Detector
+from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose2d.grouping import group
 from rposelib.pose3d.lifting import LiftOptions
-from rposelib.pose3d.pairs import SHIPPED_DETECTOR
 from rposelib.pose3d.people import LiftedPeople, lift_people
 from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import SHIPPED_PRIORS, LimbPrior, shipped_prior_path
@@ -150,7 +149,7 @@ def default_paths(setting: str = "itop", variant: str = "rpose") -> dict[str, Pa
     if variant not in PIPELINE_VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; expected one of {PIPELINE_VARIANTS}")
     paths = {
-        "detector": DATA_DIR / SHIPPED_DETECTOR,
+        "detector": DATA_DIR / DEFAULT_CHECKPOINT,
         "prior": shipped_prior_path(setting),
     }
     if variant != "lifted":

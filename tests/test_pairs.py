@@ -200,11 +200,12 @@ def test_synth_lifted_sets_cache_per_lift_options(tmp_path, prior) -> None:
 
 
 def test_find_detector_prefers_the_shipped_file_to_other_mpm_checkpoints(tmp_path) -> None:
-    from rposelib.pose3d.pairs import SHIPPED_DETECTOR, find_detector
+    from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
+    from rposelib.pose3d.pairs import find_detector
 
     assert find_detector(tmp_path) is None
     (tmp_path / "pose2d").mkdir()
     (tmp_path / "pose2d" / "mpm_a_finetune.pt").write_bytes(b"x")
     assert find_detector(tmp_path) == tmp_path / "pose2d" / "mpm_a_finetune.pt"
-    (tmp_path / SHIPPED_DETECTOR).write_bytes(b"x")  # sorts after the fine-tune by name
-    assert find_detector(tmp_path) == tmp_path / SHIPPED_DETECTOR
+    (tmp_path / DEFAULT_CHECKPOINT).write_bytes(b"x")  # sorts after the fine-tune by name
+    assert find_detector(tmp_path) == tmp_path / DEFAULT_CHECKPOINT

@@ -12,6 +12,7 @@ import argparse
 from rposelib.cli.args import existing_file, float_in, nonnegative_int, output_file, seed
 from rposelib.errors import RposeError
 from rposelib.experiments.detectors import publish_detector
+from rposelib.pose2d.detector import INPUT_SCALE_RANGE
 from rposelib.synth.scene import get_preset
 
 
@@ -62,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--input-scale",
-        type=float_in(0.1, 2.0),
+        type=float_in(*INPUT_SCALE_RANGE),
         default=None,
         help="resize factor of the depth before the CNN in the published copy (default: the "
         "checkpoint's)",

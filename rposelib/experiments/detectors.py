@@ -31,7 +31,7 @@ from rposelib.datasets.shards import frames_from_spec
 from rposelib.errors import ConfigError
 from rposelib.experiments.synthetic import parse_synth_spec, synth_frames
 from rposelib.frames import Frame
-from rposelib.pose2d.detector import Detector, tune_grouping
+from rposelib.pose2d.detector import INPUT_SCALE_RANGE, Detector, tune_grouping
 from rposelib.pose2d.train import (
     Sample,
     TrainConfig,
@@ -201,8 +201,9 @@ def publish_detector(
     val_f: dict[str, float] = {}
     prov = dict(ck.get("trained_on") or {})
     if input_scale is not None:
-        if not 0.1 <= float(input_scale) <= 2.0:
-            raise ConfigError(f"input_scale must lie in [0.1, 2.0], got {input_scale!r}")
+        lo, hi = INPUT_SCALE_RANGE
+        if not lo <= float(input_scale) <= hi:
+            raise ConfigError(f"input_scale must lie in [{lo}, {hi}], got {input_scale!r}")
         prov["input_scale_set"] = {"from": config.get("input_scale"), "to": float(input_scale)}
         config["input_scale"] = det.input_scale = float(input_scale)
     if tune_frames > 0:

@@ -30,7 +30,7 @@ from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint
 from rposelib.config import BUILD_DIR, is_smoke, torch_device
 from rposelib.datasets.itop import ITOPDataset, itop_paths
-from rposelib.datasets.shards import frames_from_spec, load_tiny
+from rposelib.datasets.shards import TINY_DATASETS, frames_from_spec, load_tiny
 from rposelib.errors import ConfigError
 from rposelib.experiments.synthetic import SPLIT_SEEDS, prepare_synth_experiment, synth_lifted_sets
 from rposelib.metrics import tables_to_markdown
@@ -295,7 +295,7 @@ def evaluate_regressors(
             frames = [ds[i] for i in range(n)]
             title = f"ITOP side test ({n} frames) from {itop}"
         else:
-            if kind not in ("itop", "panoptic"):
+            if f"{kind}_test" not in TINY_DATASETS:
                 raise ConfigError(
                     f"no embedded tiny test set has the {kind} regressors' joints (the tiny "
                     "sets are labelled with the first world's ITOP anatomy); evaluate them on "

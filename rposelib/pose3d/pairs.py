@@ -63,7 +63,7 @@ from rposelib.errors import (
 )
 from rposelib.frames import Frame
 from rposelib.metrics import match_people
-from rposelib.pose2d.detector import Detector
+from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.people import lift_people
 from rposelib.pose3d.prior import LimbPrior
@@ -91,7 +91,6 @@ __all__ = [
     "make_source",
     "source_for",
     "find_detector",
-    "SHIPPED_DETECTOR",
 ]
 
 #: Bumped when the pair layout or the matching changes (invalidates caches).
@@ -600,21 +599,20 @@ def fit_prior_from_frames(frames: Sequence[Frame]) -> Any:
 
 #: Default location of the pretrained MPM detector (issue 3b); used when it exists.
 DEFAULT_DETECTOR_GLOB = "pose2d/mpm*.pt"
-#: The shipped detector among them, the one the pipeline runs (``data/pose2d/``).
-SHIPPED_DETECTOR = "pose2d/mpm_synth.pt"
 
 
 def find_detector(data_dir: str | os.PathLike | None = None) -> Path | None:
     """The shipped 2D detector checkpoint, or None.
 
-    :data:`SHIPPED_DETECTOR` when it exists (another ``mpm*.pt`` beside it, such as an
+    :data:`~rposelib.pose2d.detector.DEFAULT_CHECKPOINT` (the one the pipeline
+    runs) when it exists (another ``mpm*.pt`` beside it, such as an
     experimental fine-tune, is never picked for it), else the first
     ``data/pose2d/mpm*.pt`` by name.
     """
 
     root = Path(data_dir or DATA_DIR)
-    if (root / SHIPPED_DETECTOR).is_file():
-        return root / SHIPPED_DETECTOR
+    if (root / DEFAULT_CHECKPOINT).is_file():
+        return root / DEFAULT_CHECKPOINT
     hits = sorted(root.glob(DEFAULT_DETECTOR_GLOB))
     return hits[0] if hits else None
 

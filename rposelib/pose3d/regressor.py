@@ -79,6 +79,7 @@ __all__ = [
     "save_regressor",
     "load_regressor",
     "quantize_rows",
+    "is_linear_weight",
     "dequantize_rows",
     "load_variants",
     "SHIPPED_DIR",
@@ -667,6 +668,11 @@ def save_regressor(
     )
 
 
+def is_linear_weight(key: str, t: torch.Tensor) -> bool:
+    """A 2-D float Linear weight of a state dict (not the (J, 3) standardisation buffers)."""
+    return t.is_floating_point() and t.ndim == 2 and not key.endswith(("mean", "std"))
+
+
 #: Suffix of the per-row scale stored beside an int8 weight (``<name>`` + this).
 INT8_SCALE_SUFFIX = ".int8_scale"
 
@@ -683,7 +689,7 @@ def quantize_rows(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
 
     out: dict[str, torch.Tensor] = {}
     for k, t in state_dict.items():
-        if t.is_floating_point() and t.ndim == 2 and not k.endswith(("mean", "std")):
+        if is_linear_weight(k, t):
             w = t.float()
             scale = w.abs().amax(dim=1) / 127.0
             scale = torch.where(scale > 0, scale, torch.ones_like(scale))

@@ -69,6 +69,7 @@ from rposelib.pose3d.regressor import (
     Standardizer,
     dequantize_rows,
     fit_standardizer,
+    is_linear_weight,
     load_regressor,
     quantize_rows,
     save_regressor,
@@ -458,11 +459,6 @@ def train_regressor(
     return model, history
 
 
-def _is_weight(key: str, t: torch.Tensor) -> bool:
-    """A 2-D float Linear weight (not one of the (J, 3) standardisation buffers)."""
-    return t.is_floating_point() and t.ndim == 2 and not key.endswith(("mean", "std"))
-
-
 def strip_training_state(
     src: str | os.PathLike, dst: str | os.PathLike, half: bool = False, int8: bool = False
 ) -> Path:
@@ -488,7 +484,7 @@ def strip_training_state(
         sd = quantize_rows(dequantize_rows(sd, f"{src} [state_dict]"))
     elif half:
         sd = dequantize_rows(sd, f"{src} [state_dict]")
-        sd = {k: (t.half() if _is_weight(k, t) else t) for k, t in sd.items()}
+        sd = {k: (t.half() if is_linear_weight(k, t) else t) for k, t in sd.items()}
     # the flags say what the file holds, whatever the source held
     if any(t.dtype == torch.int8 for t in sd.values()):
         extra["stored_int8"] = True
