@@ -22,12 +22,13 @@ Saving is atomic: the file is written beside its destination and renamed.
 from __future__ import annotations
 
 import glob
+import lzma
 import os
 import pickle
 import re
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,15 @@ import torch
 
 from rposelib.errors import CheckpointError
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "to_plain"]
+__all__ = [
+    "FORMAT",
+    "save_checkpoint",
+    "load_checkpoint",
+    "to_plain",
+    "quantize_rows",
+    "dequantize_rows",
+    "is_weight_matrix",
+]
 
 FORMAT = "rposelib-checkpoint-v1"
 #: File mode of a written checkpoint (the same as the limb prior's ``prior.npz``).
@@ -236,3 +245,139 @@ def load_checkpoint(
                 f"{path} holds model {ckpt['model']!r}; expected one of {list(allowed)}"
             )
     return ckpt
+
+
+# -- int8 rows: compact weights for shipped checkpoints -------------------------------------------
+#: Suffix of the per-row scale stored beside an int8 weight (``<name>`` + this).
+INT8_SCALE_SUFFIX = ".int8_scale"
+#: Suffix of the shape stored beside an LZMA-packed int8 weight (``<name>`` + this).
+INT8_SHAPE_SUFFIX = ".int8_shape"
+#: LZMA preset of packed int8 weights (9 + extreme: about 12% below the raw int8 bytes).
+INT8_LZMA_PRESET = 9 | lzma.PRESET_EXTREME
+
+
+def is_weight_matrix(key: str, t: torch.Tensor) -> bool:
+    """A float weight of at least 2 dimensions (Linear or convolution), not a ``*mean`` /
+    ``*std`` standardisation buffer: what :func:`quantize_rows` stores as int8 rows."""
+    return t.is_floating_point() and t.ndim >= 2 and not key.endswith(("mean", "std"))
+
+
+def quantize_rows(
+    state_dict: Mapping[str, torch.Tensor],
+    select: Callable[[str, torch.Tensor], bool] = is_weight_matrix,
+    pack: bool = True,
+    bits: int | Callable[[str], int] = 8,
+) -> dict[str, torch.Tensor]:
+    """The weights ``select`` picks as int8 with one float32 scale per output row.
+
+    A weight of shape ``(R, ...)`` (a Linear ``(out, in)`` or a convolution ``(out, in, kh,
+    kw)``) is seen as R rows: ``W[i] ≈ q[i] * scale[i]`` with ``scale[i] = max |W[i]| / L``
+    (1 for a zero row), ``L = 2**(bits - 1) - 1`` (127 for 8 bits) and ``q = round(W /
+    scale)``, so each weight is off by at most half a step of its row's largest weight. The
+    scale of ``<name>`` is stored as ``<name>.int8_scale``. With ``pack`` the int8 bytes are
+    LZMA-compressed into a 1-D uint8 tensor and the shape is stored as ``<name>.int8_shape``
+    (lossless; 3-12% smaller at 8 bits, where the weights are nearly incompressible; each bit
+    fewer saves about one more bit per weight). Other tensors (biases, batch-norm buffers,
+    standardisation statistics) are kept as they are. :func:`dequantize_rows` undoes it
+    whatever ``bits`` was.
+
+    Args:
+        state_dict: the weights.
+        select: which tensors to quantise.
+        pack: LZMA-pack the int8 bytes.
+        bits: 2-8, or a function of the tensor's name giving it.
+    """
+
+    out: dict[str, torch.Tensor] = {}
+    for k, t in state_dict.items():
+        if not select(k, t):
+            out[k] = t
+            continue
+        b = bits(k) if callable(bits) else bits
+        if not (isinstance(b, int) and 2 <= b <= 8):
+            raise CheckpointError(f"quantize_rows: bits for {k!r} must be 2-8, got {b!r}")
+        top = float(2 ** (b - 1) - 1)
+        w = t.float().reshape(t.shape[0], -1)
+        scale = w.abs().amax(dim=1) / top
+        scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+        q = torch.round(w / scale[:, None]).clamp_(-top, top).to(torch.int8).reshape(t.shape)
+        out[k + INT8_SCALE_SUFFIX] = scale.float()
+        if pack:
+            blob = lzma.compress(q.numpy().tobytes(), preset=INT8_LZMA_PRESET)
+            out[k] = torch.frombuffer(bytearray(blob), dtype=torch.uint8)
+            out[k + INT8_SHAPE_SUFFIX] = torch.tensor(tuple(t.shape), dtype=torch.int64)
+        else:
+            out[k] = q
+    return out
+
+
+def _unpack_int8(where: str, k: str, blob: torch.Tensor, shape: torch.Tensor) -> torch.Tensor:
+    dims = tuple(int(d) for d in shape.tolist()) if shape.dtype == torch.int64 else ()
+    if shape.ndim != 1 or len(dims) < 2 or min(dims) < 1 or blob.dtype != torch.uint8:
+        raise CheckpointError(
+            f"{where}[{k}]: a packed int8 weight needs a 1-D uint8 stream and an int64 shape "
+            f"{k + INT8_SHAPE_SUFFIX!r} of >= 2 positive sizes; got {blob.dtype} and "
+            f"{shape.dtype} {shape.tolist()}"
+        )
+    need = int(np.prod(dims))
+    dec = lzma.LZMADecompressor()
+    try:
+        raw = dec.decompress(blob.numpy().tobytes(), max_length=need + 1)
+    except lzma.LZMAError as exc:
+        raise CheckpointError(f"{where}[{k}]: the packed int8 stream is damaged ({exc})") from None
+    if len(raw) == need and not dec.eof:
+        raise CheckpointError(f"{where}[{k}]: the packed int8 stream is damaged (truncated)")
+    if len(raw) != need:
+        raise CheckpointError(
+            f"{where}[{k}]: the packed int8 stream holds {len(raw)} bytes, its shape {dims} "
+            f"needs {need}"
+        )
+    return torch.from_numpy(np.frombuffer(raw, dtype=np.int8).reshape(dims).copy())
+
+
+def dequantize_rows(
+    state_dict: Mapping[str, torch.Tensor], where: str = "state_dict"
+) -> dict[str, torch.Tensor]:
+    """Float32 weights from :func:`quantize_rows`' int8 ones, packed or not (a no-op
+    without any).
+
+    Raises:
+        CheckpointError: an int8 tensor of fewer than 2 dimensions, an int8 weight without
+            its scale, a scale of another shape or with values that are not finite and
+            positive, a scale or shape without its weight, a damaged packed stream.
+    """
+
+    scales = {k for k in state_dict if k.endswith(INT8_SCALE_SUFFIX)}
+    shapes = {k for k in state_dict if k.endswith(INT8_SHAPE_SUFFIX)}
+    if not scales and not shapes and not any(t.dtype == torch.int8 for t in state_dict.values()):
+        return dict(state_dict)
+    out = {k: t for k, t in state_dict.items() if k not in scales and k not in shapes}
+    done: set[str] = set()
+    for k, t in state_dict.items():
+        if k + INT8_SHAPE_SUFFIX in shapes:
+            t = _unpack_int8(where, k, t, state_dict[k + INT8_SHAPE_SUFFIX])
+        elif t.dtype != torch.int8 or k in scales or k in shapes:
+            continue
+        if t.ndim < 2:
+            raise CheckpointError(
+                f"{where}[{k}]: an int8 tensor of shape {tuple(t.shape)}; only weights of at "
+                "least 2-D (Linear, convolution) are stored as int8 rows"
+            )
+        scale = state_dict.get(k + INT8_SCALE_SUFFIX)
+        if scale is None or scale.shape != (t.shape[0],) or not scale.is_floating_point():
+            got = "missing" if scale is None else f"{tuple(scale.shape)} {scale.dtype}"
+            raise CheckpointError(
+                f"{where}[{k}]: an int8 weight of shape {tuple(t.shape)} needs a float scale "
+                f"{k + INT8_SCALE_SUFFIX!r} of shape ({t.shape[0]},); got {got}"
+            )
+        if not bool((torch.isfinite(scale) & (scale > 0)).all()):
+            raise CheckpointError(
+                f"{where}[{k + INT8_SCALE_SUFFIX}]: holds NaN, inf or values <= 0; expected "
+                "one positive scale per row"
+            )
+        out[k] = t.float() * scale.float().reshape(-1, *([1] * (t.ndim - 1)))
+        done.add(k)
+    orphans = sorted(k for k in scales | shapes if k.rsplit(".int8_", 1)[0] not in done)
+    if orphans:
+        raise CheckpointError(f"{where}: {orphans} have no int8 weight beside them")
+    return out

@@ -6,6 +6,7 @@ import hashlib
 import re
 
 from rposelib.config import REPO_ROOT
+from rposelib.datasets.shards import TINY_DATASETS
 
 DATA = REPO_ROOT / "data"
 README = DATA / "README.md"
@@ -24,8 +25,15 @@ def manifest() -> dict[str, list[str]]:
 
 def test_every_data_file_is_listed_once_with_its_sha256():
     rows = manifest()
+    # the tiny sets are generated from data/synth/tiny.json, not committed (.gitignore)
+    made = tuple(f"synth/{name}/" for name in TINY_DATASETS)
     files = sorted(
-        p.relative_to(DATA).as_posix() for p in DATA.rglob("*") if p.is_file() and p.suffix != ".md"
+        f
+        for f in (p.relative_to(DATA).as_posix() for p in DATA.rglob("*"))
+        if (DATA / f).is_file()
+        and not f.endswith(".md")
+        and not f.startswith(made)
+        and not f.startswith("synth/.")
     )
     assert files, f"no data files under {DATA}"
     missing = [f for f in files if f not in rows]

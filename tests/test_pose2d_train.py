@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2
-from rposelib.checkpoints import load_checkpoint
+from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.cli import main
-from rposelib.errors import ConfigError
+from rposelib.errors import CheckpointError, ConfigError
 from rposelib.experiments.detectors import publish_detector
 from rposelib.experiments.synthetic import parse_synth_spec
 from rposelib.pose2d.detector import Detector
@@ -182,6 +182,43 @@ def test_publish_detector(samples, tmp_path):
     assert Detector.from_checkpoint(tmp_path / "s.pt").input_scale == 0.55
     with pytest.raises(ConfigError, match="input_scale"):
         publish_detector(tmp_path / "pub.pt", tmp_path / "x.pt", input_scale=5.0)
+    # int8 rows (one scale per output channel, LZMA-packed): a smaller file, close outputs
+    publish_detector(tmp_path / "pub.pt", tmp_path / "q.pt", precision="int8")
+    ck8 = load_checkpoint(tmp_path / "q.pt", kind="pose2d")
+    packed = [k for k, t in ck8["state_dict"].items() if k + ".int8_shape" in ck8["state_dict"]]
+    assert packed and all(ck8["state_dict"][k].dtype == torch.uint8 for k in packed)
+    assert ck8["extra"]["stored_int8"] and "stored_int8" not in ck["extra"]
+    assert (tmp_path / "q.pt").stat().st_size < 0.6 * (tmp_path / "pub.pt").stat().st_size
+    det8 = Detector.from_checkpoint(tmp_path / "q.pt")
+    x = torch.from_numpy(np.random.default_rng(3).uniform(-0.5, 0.5, (1, 1, 64, 64))).float()
+    with torch.no_grad():
+        ref, got = det.model(x), det8.model(x)
+    for r, g in zip(ref, got, strict=True):
+        r, g = (r[-1], g[-1]) if isinstance(r, list | tuple) else (r, g)
+        assert 0 < float((r - g).abs().max()) < 0.05 * float(r.abs().max())
+    # a plain copy of the int8 file stays int8; a damaged stream is refused, naming the file
+    publish_detector(tmp_path / "q.pt", tmp_path / "q2.pt")
+    assert load_checkpoint(tmp_path / "q2.pt")["extra"]["stored_int8"]
+    assert main(["publish2d", str(tmp_path / "pub.pt"), str(tmp_path / "q3.pt"),
+                 "--precision", "int8"]) == 0  # fmt: skip
+    assert load_checkpoint(tmp_path / "q3.pt")["extra"]["stored_int8"]
+    # float16: half the weights' bytes, outputs within float16 rounding, the flag follows
+    publish_detector(tmp_path / "q.pt", tmp_path / "h.pt", precision="float16")
+    ckh = load_checkpoint(tmp_path / "h.pt")
+    assert ckh["extra"]["stored_half"] and "stored_int8" not in ckh["extra"]
+    assert all(not k.endswith((".int8_scale", ".int8_shape")) for k in ckh["state_dict"])
+    with torch.no_grad():
+        half = Detector.from_checkpoint(tmp_path / "h.pt").model(x)
+    for g, h in zip(got, half, strict=True):
+        g, h = (g[-1], h[-1]) if isinstance(g, list | tuple) else (g, h)
+        assert float((g - h).abs().max()) < 0.01 * float(g.abs().max())
+    with pytest.raises(ConfigError, match="precision"):
+        publish_detector(tmp_path / "pub.pt", tmp_path / "x.pt", precision="int4")
+    sd = dict(ck8["state_dict"])
+    sd[packed[0]] = sd[packed[0]][:-4]
+    save_checkpoint(tmp_path / "bad.pt", ck8["model"], ck8["config"], sd, kind="pose2d")
+    with pytest.raises(CheckpointError, match=r"bad.pt \[state_dict\]\[.*damaged"):
+        Detector.from_checkpoint(tmp_path / "bad.pt")
 
 
 def _max_diff(a: torch.nn.Module | dict, b: torch.nn.Module | dict) -> float:

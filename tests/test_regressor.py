@@ -256,21 +256,30 @@ def test_predict_equals_the_torch_formula_in_every_chunk_and_keeps_train_mode(va
     scale=st.floats(1e-6, 1e3),
     seed=st.integers(0, 2**31 - 1),
     zero_row=st.booleans(),
+    bits=st.integers(2, 8),
 )
-def test_int8_rows_round_trip_within_half_a_step(rows, cols, scale, seed, zero_row) -> None:
+def test_int8_rows_round_trip_within_half_a_step(rows, cols, scale, seed, zero_row, bits) -> None:
     w = torch.from_numpy(np.random.default_rng(seed).normal(size=(rows, cols)) * scale).float()
     if zero_row:
         w[0] = 0.0
     bias = torch.arange(rows, dtype=torch.float32)
     mean = torch.ones(3, 2)  # 2-D standardisation buffers are kept as they are
-    q = quantize_rows({"fc.weight": w, "fc.bias": bias, "in_mean": mean})
+    sd = {"fc.weight": w, "fc.bias": bias, "in_mean": mean}
+    q = quantize_rows(sd, pack=False, bits=bits)
+    top = 2 ** (bits - 1) - 1
     assert q["fc.weight"].dtype == torch.int8 and q["fc.weight"].shape == w.shape
+    assert int(q["fc.weight"].abs().max()) <= top
     assert q["fc.bias"] is bias and q["in_mean"] is mean
     back = dequantize_rows(q)
     assert set(back) == {"fc.weight", "fc.bias", "in_mean"}
-    step = w.abs().amax(dim=1, keepdim=True) / 127.0
+    step = w.abs().amax(dim=1, keepdim=True) / top
     assert bool((torch.abs(back["fc.weight"] - w) <= 0.5 * step * (1 + 1e-5) + 1e-30).all())
     assert bool((back["fc.weight"][0] == 0).all()) if zero_row else True
+    # LZMA-packed: a 1-D byte stream and the shape beside it, the same weights back
+    packed = quantize_rows(sd, bits=lambda key: bits)
+    assert packed["fc.weight"].dtype == torch.uint8 and packed["fc.weight"].ndim == 1
+    assert packed["fc.weight.int8_shape"].tolist() == [rows, cols]
+    assert torch.equal(dequantize_rows(packed)["fc.weight"], back["fc.weight"])
 
 
 def test_int8_checkpoint_loads_close_and_refuses_a_missing_scale(tmp_path) -> None:
@@ -302,13 +311,36 @@ def test_int8_checkpoint_loads_close_and_refuses_a_missing_scale(tmp_path) -> No
         load_regressor(tmp_path / "bad.pt")
 
 
+def test_shipped_regressors_keep_7_bits_in_the_hidden_blocks(tmp_path) -> None:
+    from rposelib.checkpoints import load_checkpoint
+    from rposelib.pose3d.train import ship_bits, strip_training_state
+
+    lifted, target = _poses(30)
+    stats = fit_standardizer(lifted, target)
+    m = build_regressor("rpose", width=16, num_blocks=2, stats=stats, zero_init=False)
+    q = strip_training_state(save_regressor(tmp_path / "r.pt", m), tmp_path / "q.pt", int8=True)
+    back = dequantize_rows(load_checkpoint(q)["state_dict"])
+    for k, t in m.state_dict().items():
+        if k.endswith("weight") and t.ndim == 2:
+            top = 2 ** (ship_bits(k) - 1) - 1
+            assert top == (63 if k.startswith("blocks.") else 127), k
+            steps = back[k] / (t.abs().amax(dim=1, keepdim=True) / top)
+            assert float((steps - steps.round()).abs().max()) < 1e-3, k  # on that grid
+    with pytest.raises(CheckpointError, match="bits for 'fc.weight' must be 2-8"):
+        quantize_rows({"fc.weight": torch.ones(2, 2)}, bits=9)
+
+
 def test_dequantize_refuses_malformed_int8_tensors() -> None:
-    q = quantize_rows({"fc.weight": torch.ones(3, 4)})
-    key = "fc.weight.int8_scale"
+    q = quantize_rows({"fc.weight": torch.ones(3, 4)}, pack=False)
+    p = quantize_rows({"fc.weight": torch.ones(3, 4)})
+    key, shape = "fc.weight.int8_scale", "fc.weight.int8_shape"
     cases = {
-        "only 2-D": {"fc.weight": torch.ones(3, dtype=torch.int8), key: q[key]},
+        "at least 2-D": {"fc.weight": torch.ones(3, dtype=torch.int8), key: q[key]},
         "positive scale": {**q, key: torch.tensor([1.0, float("nan"), 1.0])},
         "no int8 weight": {"fc.weight": torch.ones(3, 4), key: torch.ones(3)},
+        "stream is damaged": {**p, "fc.weight": p["fc.weight"][:-3]},
+        "its shape .3, 5. needs 15": {**p, shape: torch.tensor([3, 5])},
+        ">= 2 positive sizes": {**p, shape: torch.tensor([12])},
     }
     for msg, sd in cases.items():
         with pytest.raises(CheckpointError, match=msg):

@@ -73,7 +73,8 @@ def test_load_variants_and_ship(tmp_path) -> None:
     shipped, ck = load_regressor(tmp_path / "dst" / "itop_rpose.pt", return_checkpoint=True)
     assert "optimizer" not in ck["extra"] and ck["extra"]["stored_int8"]
     raw = load_checkpoint(tmp_path / "dst" / "itop_rpose.pt")["state_dict"]
-    assert raw["inp.weight"].dtype == torch.int8 and raw["inp.bias"].dtype == torch.float32
+    assert raw["inp.weight"].dtype == torch.uint8 and "inp.weight.int8_shape" in raw  # packed
+    assert raw["inp.bias"].dtype == torch.float32
     assert set(load_variants(tmp_path / "dst", "itop")[0]) == {"rpose", "creg"}
     np.testing.assert_allclose(shipped.predict(t), models["rpose"].predict(t), atol=5e-3)
     args = _parser().parse_args(

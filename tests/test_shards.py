@@ -13,16 +13,20 @@ from hypothesis import strategies as st
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, Camera
+from rposelib.datasets import shards as shards_mod
 from rposelib.datasets.shards import (  # noqa: E402
     FORMAT,
     TINY_DATASETS,
     ShardDataset,
+    frame_fingerprints,
     list_shards,
     load_frames,
     load_tiny,
+    make_tiny,
     read_shard,
     shard_progress,
     tiny_path,
+    tiny_recipe,
     write_shard,
     write_shards,
 )
@@ -211,13 +215,99 @@ def test_tiny_datasets():
     with pytest.raises(ValueRangeError, match="itop_train"):
         tiny_path("itop_val")
     for name in TINY_DATASETS:
-        assert tiny_path(name).is_dir(), f"{name} missing: see data/README.md"
+        assert tiny_path(name).is_dir(), f"{name} could not be made: see data/README.md"
     ds = ShardDataset(tiny_path("itop_test"))
     assert len(ds) >= 50
     f = ds[0]
     assert f.meta["source"] == "synth" and f.meta["preset"] == "itop"
     frames = load_tiny("panoptic_test")
     assert all(f.meta["preset"] == "panoptic" and 2 <= f.num_people <= 5 for f in frames)
+    # what a set holds is what its recipe records, frame by frame
+    recipe = tiny_recipe("panoptic_test")
+    assert [frame_fingerprints(f)[0] for f in frames] == recipe["labels"]
+
+
+@pytest.mark.parametrize("name", TINY_DATASETS)
+def test_tiny_recipe_matches_the_generator(name):
+    """The first frames of every tiny set, generated now, carry the recorded labels: a change
+    to the ``itop`` or ``panoptic`` generator shows here (refresh: ``rpose generate --tiny
+    --refresh``)."""
+    from rposelib.synth.generate import iter_frames
+
+    r = tiny_recipe(name)
+    got = [frame_fingerprints(f) for f in iter_frames(r["preset"], 2, r["seed"])]
+    assert [a for a, _ in got] == r["labels"][:2]
+
+
+def _tiny_world(tmp_path, monkeypatch, frames=2):
+    """A data folder whose recipe holds one small set made from the itop generator."""
+    from rposelib.synth.generate import iter_frames
+
+    (tmp_path / "synth").mkdir()
+    prints = [frame_fingerprints(f) for f in iter_frames("itop", frames, 5)]
+    entry = {"preset": "itop", "frames": frames, "seed": 5, "shard_size": 1}
+    entry.update(labels=[a for a, _ in prints], depth=[b for _, b in prints])
+    doc = {"format": shards_mod.TINY_RECIPE_FORMAT, "sets": {"itop_test": entry}}
+    (tmp_path / "synth" / "tiny.json").write_text(json.dumps(doc))
+    monkeypatch.setattr(shards_mod, "DATA_DIR", tmp_path)
+    return tmp_path / "synth" / "tiny.json", doc
+
+
+def test_tiny_set_is_made_on_first_use_and_remade_for_a_new_recipe(tmp_path, monkeypatch):
+    path, doc = _tiny_world(tmp_path, monkeypatch)
+    folder = tmp_path / "synth" / "itop_test"
+    assert not folder.exists()
+    frames = load_tiny("itop_test")
+    assert len(frames) == 2 and len(list_shards(folder)) == 2
+    assert [frame_fingerprints(f) for f in frames] == list(
+        zip(doc["sets"]["itop_test"]["labels"], doc["sets"]["itop_test"]["depth"], strict=True)
+    )
+    assert not list((tmp_path / "synth").glob(".*making*")), "temporary folder left behind"
+    stamp = sorted(p.stat().st_mtime_ns for p in folder.iterdir())
+    load_tiny("itop_test")  # current: not made again
+    assert sorted(p.stat().st_mtime_ns for p in folder.iterdir()) == stamp
+    doc["sets"]["itop_test"]["shard_size"] = 2  # a new recipe: the set is remade
+    path.write_text(json.dumps(doc))
+    assert len(load_tiny("itop_test")) == 2 and len(list_shards(folder)) == 1
+
+
+def test_tiny_set_refuses_changed_labels_and_warns_on_changed_depth(tmp_path, monkeypatch):
+    path, doc = _tiny_world(tmp_path, monkeypatch)
+    entry = doc["sets"]["itop_test"]
+    good = entry["labels"][1]
+    entry["labels"][1] = "0" * 16
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataFormatError, match=r"itop_test: frame 1 .*--refresh"):
+        load_tiny("itop_test")
+    assert not (tmp_path / "synth" / "itop_test").exists()
+    assert not list((tmp_path / "synth").glob(".*making*"))
+    entry["labels"][1] = good
+    entry["depth"][0] = "f" * 16
+    path.write_text(json.dumps(doc))
+    with pytest.warns(UserWarning, match=r"depth of 1 of 2 frames \(first: \[0\]\)"):
+        frames = make_tiny("itop_test")
+    assert frames.is_dir()
+
+
+def test_tiny_recipe_errors_name_the_file_and_key(tmp_path, monkeypatch):
+    path, doc = _tiny_world(tmp_path, monkeypatch)
+    with pytest.raises(DataFormatError, match="no entry sets.itop_train"):
+        tiny_recipe("itop_train")
+    del doc["sets"]["itop_test"]["seed"]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataFormatError, match=r"tiny.json: sets.itop_test.seed"):
+        tiny_recipe("itop_test")
+    doc["sets"]["itop_test"]["seed"] = 5
+    doc["sets"]["itop_test"]["depth"] = ["x"]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataFormatError, match=r"sets.itop_test.depth must list 2"):
+        tiny_recipe("itop_test")
+    path.write_text("{")
+    with pytest.raises(DataFormatError, match="tiny.json is not readable JSON"):
+        tiny_recipe("itop_test")
+    path.unlink()
+    with pytest.raises(DataFormatError, match="tiny.json"):
+        load_tiny("itop_test")
 
 
 @settings(max_examples=12, deadline=None)
@@ -296,3 +386,22 @@ def test_write_shards_with_a_pool_writes_the_same_files(tmp_path) -> None:
         with pytest.raises(ShapeError, match="frame 2"):
             write_shards(bad, tmp_path / "bad", shard_size=3, pool=pool)
     assert not shard_progress(tmp_path / "bad").complete
+
+
+def test_rpose_generate_tiny(tmp_path, monkeypatch, capsys):
+    from rposelib.cli import main
+
+    path, doc = _tiny_world(tmp_path, monkeypatch)
+    assert main(["generate", "--tiny", "itop_test"]) == 0
+    assert "made tiny set(s) itop_test" in capsys.readouterr().out
+    assert len(load_frames(tmp_path / "synth" / "itop_test")) == 2
+    for argv in (["--tiny", "itop_test", "--preset", "itop"], ["--refresh"], ["--preset", "itop"]):
+        with pytest.raises(SystemExit) as e:
+            main(["generate", *argv])
+        assert e.value.code == 2
+    # --refresh records what the generator gives now
+    doc["sets"]["itop_test"]["labels"] = ["0" * 16] * 2
+    path.write_text(json.dumps(doc))
+    assert main(["generate", "--tiny", "itop_test", "--refresh"]) == 0
+    assert json.loads(path.read_text())["sets"]["itop_test"]["labels"][0] != "0" * 16
+    assert len(load_tiny("itop_test")) == 2

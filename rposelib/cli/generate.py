@@ -2,8 +2,9 @@
 
 Example::
 
-    rpose generate --preset itop --frames 300 --seed 1 --out data/synth/itop_train
-    rpose generate --preset panoptic --frames 300 --seed 1 --sequence --out data/synth/pan_seq
+    rpose generate --preset itop --frames 300 --seed 1 --out build/synth/itop_train
+    rpose generate --preset panoptic --frames 300 --seed 1 --sequence --out build/pan_seq
+    rpose generate --tiny                 # (re)make the four tiny sets of data/synth/tiny.json
 
 With ``--sequence`` the frames are one synthetic sequence (the same people
 moving over time, :mod:`rposelib.synth.sequence`): each frame's meta carries
@@ -36,7 +37,13 @@ from tqdm.auto import tqdm
 
 from rposelib.cli.args import float_in, int_in, output_dir, positive_int
 from rposelib.cli.args import seed as seed_arg
-from rposelib.datasets.shards import shard_progress, write_shards
+from rposelib.datasets.shards import (
+    TINY_DATASETS,
+    make_tiny,
+    refresh_tiny_recipe,
+    shard_progress,
+    write_shards,
+)
 from rposelib.errors import ValueRangeError
 from rposelib.synth.generate import check_generate_args, parallel_frames, pool_context
 from rposelib.synth.scene import PRESETS
@@ -55,14 +62,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--preset",
-        required=True,
         choices=sorted(PRESETS),
         help="scene preset: itop, panoptic (the first world, what the shipped models were "
         "trained on) or itop_v2, panoptic_v2 (the realistic world)",
     )
-    p.add_argument("--frames", required=True, type=positive_int, help="number of frames (>= 1)")
+    p.add_argument("--frames", type=positive_int, help="number of frames (>= 1)")
     p.add_argument("--seed", type=seed_arg, default=0, help="random seed (default 0)")
-    p.add_argument("--out", required=True, type=output_dir, help="output folder for the shards")
+    p.add_argument("--out", type=output_dir, help="output folder for the shards")
+    p.add_argument(
+        "--tiny",
+        nargs="*",
+        choices=TINY_DATASETS,
+        metavar="NAME",
+        help="instead of --preset/--frames/--out: (re)make the tiny sets NAME (default all: "
+        f"{', '.join(TINY_DATASETS)}) in data/synth/ from data/synth/tiny.json, checking "
+        "each frame's fingerprints",
+    )
+    p.add_argument(
+        "--refresh",
+        action="store_true",
+        help="with --tiny: record the current generator's fingerprints in data/synth/tiny.json "
+        "(after a deliberate change to the itop or panoptic generator)",
+    )
     p.add_argument(
         "--sequence",
         action="store_true",
@@ -100,7 +121,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and render only the rest (nothing to do when the set is complete)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_generate)
+    p.set_defaults(func=run_generate, parser=p)
 
 
 def _fps(text: str) -> float:
@@ -114,8 +135,31 @@ def _fps(text: str) -> float:
     return value
 
 
+def _run_tiny(args: argparse.Namespace) -> int:
+    names = list(args.tiny) or list(TINY_DATASETS)
+    clash = [f"--{k}" for k in ("preset", "frames", "out") if getattr(args, k, None) is not None]
+    if clash:
+        args.parser.error(f"--tiny takes its settings from data/synth/tiny.json, not {clash}")
+    t0 = time.perf_counter()
+    if args.refresh:
+        print(f"recorded new fingerprints in {refresh_tiny_recipe(names)}")
+    else:
+        for name in names:
+            make_tiny(name)
+    print(f"made tiny set(s) {', '.join(names)} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def run_generate(args: argparse.Namespace) -> int:
     """Run ``rpose generate``; returns the exit status."""
+
+    if getattr(args, "tiny", None) is not None:
+        return _run_tiny(args)
+    if getattr(args, "refresh", False):
+        args.parser.error("--refresh applies to --tiny only")
+    missing = [f"--{k}" for k in ("preset", "frames", "out") if getattr(args, k, None) is None]
+    if missing:
+        args.parser.error(f"the following arguments are required: {', '.join(missing)} (or --tiny)")
 
     workers = int(getattr(args, "workers", 1) or 0)
     if workers < 0:

@@ -3,6 +3,7 @@
 The command behind every ``data/pose2d/mpm_synth.pt``::
 
     rpose publish2d build/pose2d/stage9b.pt data/pose2d/mpm_synth.pt --tune-frames 25 --tune-seed 99
+    rpose publish2d data/pose2d/mpm_synth.pt data/pose2d/mpm_synth.pt --precision float16
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import argparse
 
 from rposelib.cli.args import existing_file, float_in, nonnegative_int, output_file, seed
 from rposelib.errors import RposeError
-from rposelib.experiments.detectors import publish_detector
+from rposelib.experiments.detectors import PRECISIONS, publish_detector
 from rposelib.pose2d.detector import INPUT_SCALE_RANGE
 from rposelib.synth.scene import get_preset
 
@@ -33,6 +34,7 @@ def _cmd(args: argparse.Namespace) -> int:
         tune_seed=args.tune_seed,
         presets=tuple(args.presets),
         input_scale=args.input_scale,
+        precision=args.precision,
     )
     print(
         f"wrote {args.dst}: input scale {res['input_scale']}, grouping {res['grouping']}, "
@@ -67,5 +69,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="resize factor of the depth before the CNN in the published copy (default: the "
         "checkpoint's)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=None,
+        help="how the weights are stored: float32, float16 (half the size; the shipped "
+        "file's) or int8 with one scale per output channel (LZMA-packed, about a quarter). "
+        "Default: as the source holds them",
     )
     p.set_defaults(func=_cmd)

@@ -27,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--precision",
         choices=SHIP_PRECISIONS,
         default="int8",
-        help="how the Linear weights are stored: int8 with a scale per row, or float16",
+        help="how the Linear weights are stored: int8 rows with a scale per row (LZMA-packed, "
+        "7 bits in the hidden blocks; rposelib.pose3d.train.ship_bits), or float16",
     )
     s.set_defaults(func=_cmd)

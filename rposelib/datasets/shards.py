@@ -52,9 +52,12 @@ refused as incomplete.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import lzma
 import os
+import shutil
+import warnings
 import zipfile
 from collections import OrderedDict, deque
 from collections.abc import Iterable, Iterator
@@ -92,6 +95,10 @@ __all__ = [
     "ShardDataset",
     "load_tiny",
     "tiny_path",
+    "make_tiny",
+    "refresh_tiny_recipe",
+    "tiny_recipe",
+    "frame_fingerprints",
 ]
 
 FORMAT = "rposelib-shard-v1"
@@ -809,22 +816,209 @@ class ShardDataset(_TorchDataset):
             yield self[i]
 
 
-def tiny_path(name: str) -> Path:
-    """Folder of an embedded tiny dataset (``data/synth/<name>``)."""
+#: The recipe of the tiny datasets (``data/synth/tiny.json``): for each set its preset, frame
+#: count, seed and shard size, and one fingerprint per frame (:func:`frame_fingerprints`).
+TINY_RECIPE_FORMAT = "rposelib-tiny-recipe-v1"
+
+
+def tiny_recipe_path() -> Path:
+    """``data/synth/tiny.json``, the committed recipe the tiny sets are made from."""
+    return DATA_DIR / "synth" / "tiny.json"
+
+
+def _json_sha(doc: Any) -> str:
+    text = json.dumps(doc, sort_keys=True, default=_json_default, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def frame_fingerprints(frame: Frame) -> tuple[str, str]:
+    """Two short sha256 digests of a frame: ``(labels, depth)``.
+
+    ``labels`` covers every person's joints (float32 bytes), visibility, validity and id,
+    the camera and the frame's meta; ``depth`` covers the depth in whole millimetres
+    (uint16) and the instance map, as a shard stores them. 16 hex digits each.
+    """
+    h = hashlib.sha256()
+    for p in frame.people:
+        h.update(np.ascontiguousarray(p.joints3d, dtype="<f4").tobytes())
+        h.update(np.ascontiguousarray(p.joints2d, dtype="<f4").tobytes())
+        h.update(np.ascontiguousarray(p.visible, dtype=bool).tobytes())
+        valid = p.valid if p.valid is not None else np.ones(len(p.visible), bool)
+        h.update(np.ascontiguousarray(valid, dtype=bool).tobytes())
+        h.update(int(p.person_id).to_bytes(8, "little", signed=True))
+    h.update(_json_sha([frame.camera.to_dict(), frame.meta]).encode())
+    d = hashlib.sha256()
+    d.update(np.rint(np.asarray(frame.depth, np.float64) * 1000.0).astype("<u2").tobytes())
+    inst = np.zeros(frame.depth.shape, np.uint8)
+    for k, p in enumerate(frame.people):
+        if p.mask is not None:
+            inst[p.mask] = k + 1
+    d.update(inst.tobytes())
+    return h.hexdigest()[:16], d.hexdigest()[:16]
+
+
+def tiny_recipe(name: str) -> dict:
+    """The recipe of one tiny set (``preset``, ``frames``, ``seed``, ``shard_size``,
+    ``labels`` and ``depth``: one fingerprint per frame), read from ``data/synth/tiny.json``.
+
+    Raises:
+        ValueRangeError: ``name`` is not a tiny set.
+        DataFormatError: the recipe file is missing, not JSON or lacks a key (named).
+    """
     if name not in TINY_DATASETS:
         raise ValueRangeError(f"unknown tiny dataset {name!r}; expected one of {TINY_DATASETS}")
-    return DATA_DIR / "synth" / name
+    path = tiny_recipe_path()
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise DataFormatError(f"tiny-set recipe {path} is not readable JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != TINY_RECIPE_FORMAT:
+        raise DataFormatError(f"{path}: key 'format' is not {TINY_RECIPE_FORMAT!r}")
+    entry = doc.get("sets", {}).get(name) if isinstance(doc.get("sets"), dict) else None
+    if not isinstance(entry, dict):
+        raise DataFormatError(f"{path}: no entry sets.{name}")
+    for key, kind in (("preset", str), ("frames", int), ("seed", int), ("shard_size", int)):
+        if not isinstance(entry.get(key), kind):
+            raise DataFormatError(f"{path}: sets.{name}.{key} is missing or not {kind.__name__}")
+    for key in ("labels", "depth"):
+        fp = entry.get(key)
+        if not (isinstance(fp, list) and len(fp) == entry["frames"]):
+            raise DataFormatError(
+                f"{path}: sets.{name}.{key} must list {entry['frames']} fingerprints"
+            )
+    return entry
+
+
+def _tiny_is_current(folder: Path, recipe: dict) -> bool:
+    prog = shard_progress(folder)
+    return bool(
+        prog.exists and prog.complete and (prog.meta or {}).get("recipe") == _json_sha(recipe)
+    )
+
+
+def make_tiny(name: str, out: str | os.PathLike | None = None) -> Path:
+    """Generate the tiny set ``name`` from its recipe into ``out`` (default ``data/synth/<name>``).
+
+    The frames come from :func:`rposelib.synth.generate.iter_frames` with the recipe's preset,
+    count and seed, so they are the frames of ``rpose generate --preset P --frames N --seed S``.
+    Each frame's fingerprints are compared with the recipe's:
+
+    - a different **label** fingerprint (joints, visibility, camera, meta) means the
+      generator of that preset changed: :class:`DataFormatError`, naming the set and frame;
+    - a different **depth** fingerprint alone is reported with a warning: the depth of a few
+      pixels can differ by 1 mm on another CPU or rasterizer (numba vs Embree).
+
+    The set is written to a temporary folder beside ``out`` and renamed into place, so a
+    stopped run leaves nothing half-written under the set's name.
+
+    Args:
+        name: one of :data:`TINY_DATASETS`.
+        out: target folder; replaced if it holds an older set.
+
+    Raises:
+        DataFormatError: the labels differ from the recipe's (see above), or a bad recipe.
+    """
+    # imported here: only making a missing tiny set needs the generator, not reading shards
+    from rposelib.synth.generate import iter_frames
+
+    recipe = tiny_recipe(name)
+    folder = Path(out) if out is not None else DATA_DIR / "synth" / name
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.parent / f".{folder.name}.making-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    depth_off: list[int] = []
+
+    def checked() -> Iterator[Frame]:
+        frames = iter_frames(recipe["preset"], recipe["frames"], recipe["seed"])
+        for i, frame in enumerate(frames):
+            labels, depth = frame_fingerprints(frame)
+            if labels != recipe["labels"][i]:
+                raise DataFormatError(
+                    f"tiny set {name}: frame {i} of preset {recipe['preset']!r}, seed "
+                    f"{recipe['seed']} has labels {labels}, but {tiny_recipe_path()} records "
+                    f"{recipe['labels'][i]}: the generator's output changed. If that is meant, "
+                    "refresh the recipe with `rpose generate --tiny --refresh` and say so in "
+                    "data/README.md"
+                )
+            if depth != recipe["depth"][i]:
+                depth_off.append(i)
+            yield frame
+
+    meta = {
+        "command": f"rpose generate --tiny {name}",
+        "preset": recipe["preset"],
+        "frames": recipe["frames"],
+        "seed": recipe["seed"],
+        "recipe": _json_sha(recipe),
+    }
+    try:
+        write_shards(checked(), tmp, recipe["shard_size"], meta)
+        if folder.exists():
+            shutil.rmtree(folder)
+        os.replace(tmp, folder)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    if depth_off:
+        warnings.warn(
+            f"tiny set {name}: the depth of {len(depth_off)} of {recipe['frames']} frames "
+            f"(first: {depth_off[:5]}) differs bit-wise from {tiny_recipe_path()}; their labels "
+            "are identical. Expected on another CPU or without numba (a few pixels 1 mm apart)",
+            stacklevel=2,
+        )
+    return folder
+
+
+def refresh_tiny_recipe(names: Iterable[str] = TINY_DATASETS) -> Path:
+    """Record the fingerprints the current generator gives the tiny sets ``names``.
+
+    For a deliberate change to the ``itop`` or ``panoptic`` generator: each set's frames are
+    generated once (preset, count, seed and shard size stay as recorded) and their
+    fingerprints replace the recipe's in ``data/synth/tiny.json``; the sets are then
+    remade from the new recipe. Returns the recipe's path.
+    """
+    # imported here: only making a tiny set needs the generator, not reading shards
+    from rposelib.synth.generate import iter_frames
+
+    path = tiny_recipe_path()
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    names = list(names)
+    for name in names:
+        entry = tiny_recipe(name)
+        prints = [
+            frame_fingerprints(f)
+            for f in iter_frames(entry["preset"], entry["frames"], entry["seed"])
+        ]
+        entry["labels"] = [a for a, _ in prints]
+        entry["depth"] = [b for _, b in prints]
+        doc["sets"][name] = entry
+        path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    for name in names:
+        make_tiny(name)
+    return path
+
+
+def tiny_path(name: str, make: bool = True) -> Path:
+    """Folder of an embedded tiny dataset (``data/synth/<name>``).
+
+    The tiny sets are not committed: their recipe is (``data/synth/tiny.json``). With
+    ``make`` (the default) a missing set, or one made from another recipe, is generated
+    first (:func:`make_tiny`; a few seconds per set).
+    """
+    if name not in TINY_DATASETS:
+        raise ValueRangeError(f"unknown tiny dataset {name!r}; expected one of {TINY_DATASETS}")
+    folder = DATA_DIR / "synth" / name
+    if make and not _tiny_is_current(folder, tiny_recipe(name)):
+        make_tiny(name, folder)
+    return folder
 
 
 def load_tiny(name: str) -> list[Frame]:
     """Frames of an embedded tiny dataset: ``itop_train``, ``itop_test``, ``panoptic_train``
-    or ``panoptic_test`` (see ``data/README.md`` for how they were made)."""
-    p = tiny_path(name)
-    if not p.is_dir():
-        raise DataFormatError(
-            f"tiny dataset folder {p} is missing; regenerate it with the command in data/README.md"
-        )
-    return load_frames(p)
+    or ``panoptic_test`` (generated from ``data/synth/tiny.json`` on first use; see
+    ``data/README.md``)."""
+    return load_frames(tiny_path(name))
 
 
 #: Filters a frame spec may end with, after ``#`` (see :func:`frames_from_spec`).

@@ -23,9 +23,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from rposelib import distributed
-from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.checkpoints import (
+    INT8_SCALE_SUFFIX,
+    dequantize_rows,
+    is_weight_matrix,
+    load_checkpoint,
+    quantize_rows,
+    save_checkpoint,
+)
 from rposelib.config import torch_device
 from rposelib.datasets.shards import frames_from_spec
 from rposelib.errors import ConfigError
@@ -43,7 +51,10 @@ from rposelib.pose2d.train import (
 )
 from rposelib.synth import iter_frames
 
-__all__ = ["synth_samples", "train_detector", "publish_detector"]
+__all__ = ["synth_samples", "train_detector", "publish_detector", "PRECISIONS"]
+
+#: How :func:`publish_detector` may store the weights (``rpose publish2d --precision``).
+PRECISIONS = ("float32", "float16", "int8")
 
 
 def synth_samples(
@@ -173,6 +184,7 @@ def publish_detector(
     flip_options: Sequence[bool] = (False, True),
     presets: Sequence[str] = ("itop", "panoptic"),
     input_scale: float | None = None,
+    precision: str | None = None,
 ) -> dict[str, Any]:
     """Publish a trained pose2d checkpoint: model only, optionally tuned grouping thresholds.
 
@@ -190,6 +202,12 @@ def publish_detector(
         input_scale: if given, the factor the depth is resized by before the CNN in the
             published copy (and while tuning), instead of the checkpoint's; recorded in
             ``trained_on["input_scale_set"]`` with the one it replaced.
+        precision: how the weights of the copy are stored (loading gives float32 either
+            way): ``"float32"``; ``"float16"`` (every float tensor of at least 2 dimensions,
+            half the size, ``extra["stored_half"]``); ``"int8"`` (LZMA-packed int8 rows,
+            one scale per output channel, :func:`rposelib.checkpoints.quantize_rows`, about
+            a quarter of the size, ``extra["stored_int8"]``). ``None`` copies them as the
+            source holds them.
 
     Returns:
         ``{"input_scale", "grouping", "flip_test", "val_f" (per preset), "tuning"}``.
@@ -230,9 +248,24 @@ def publish_detector(
     extra = {k: v for k, v in (ck.get("extra") or {}).items() if k != "optimizer"}
     if table:  # a copy that was not tuned keeps the record of the tuning it had
         extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
-    save_checkpoint(
-        dst, ck["model"], config, ck["state_dict"], trained_on=prov, extra=extra, kind="pose2d"
-    )
+    sd = ck["state_dict"]
+    if precision is not None:
+        if precision not in PRECISIONS:
+            raise ConfigError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        sd = dequantize_rows(sd, f"{src} [state_dict]")
+        sd = {k: t.float() if t.is_floating_point() else t for k, t in sd.items()}
+        if precision == "int8":
+            sd = quantize_rows(sd)
+        elif precision == "float16":
+            sd = {k: t.half() if is_weight_matrix(k, t) else t for k, t in sd.items()}
+    # the flags say what the file holds, whatever the source held
+    extra.pop("stored_int8", None)
+    extra.pop("stored_half", None)
+    if any(k.endswith(INT8_SCALE_SUFFIX) for k in sd):
+        extra["stored_int8"] = True
+    elif any(t.dtype == torch.float16 for t in sd.values()):
+        extra["stored_half"] = True
+    save_checkpoint(dst, ck["model"], config, sd, trained_on=prov, extra=extra, kind="pose2d")
     return {
         "input_scale": config.get("input_scale"),
         "grouping": config["grouping"],

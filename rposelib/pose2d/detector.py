@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 import torch
 
-from rposelib.checkpoints import load_checkpoint
+from rposelib.checkpoints import dequantize_rows, load_checkpoint
 from rposelib.config import DATA_DIR, torch_device
 from rposelib.errors import (
     CheckpointError,
@@ -244,7 +244,7 @@ class Detector:
         except ConfigError as exc:
             raise CheckpointError(f"{path} [config][model]: {exc}") from None
         try:
-            model.load_state_dict(ckpt["state_dict"])
+            model.load_state_dict(dequantize_rows(ckpt["state_dict"], f"{path} [state_dict]"))
         except RuntimeError as exc:
             first = str(exc).strip().splitlines()[0][:300]
             raise CheckpointError(

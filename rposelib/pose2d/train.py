@@ -56,7 +56,7 @@ import torch
 from tqdm.auto import tqdm
 
 from rposelib import distributed
-from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.checkpoints import dequantize_rows, load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ValueRangeError
 from rposelib.frames import Frame, label_mask
 from rposelib.metrics.pose2d import Pose2DReport, evaluate_2d_frames
@@ -400,7 +400,7 @@ def train(
         mc = dict(ck["config"]["model"])
         arch = mc.pop("arch")
         model = build_model(arch, **mc)
-        model.load_state_dict(ck["state_dict"])
+        model.load_state_dict(dequantize_rows(ck["state_dict"], f"{init} [state_dict]"))
         init_info = str(init)
     else:
         model = build_model(cfg.arch, seed=cfg.seed, **model_cfg)

@@ -58,7 +58,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.checkpoints import dequantize_rows, load_checkpoint, quantize_rows, save_checkpoint
 from rposelib.config import DATA_DIR
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
 from rposelib.skeleton import NUM_JOINTS
@@ -671,76 +671,6 @@ def save_regressor(
 def is_linear_weight(key: str, t: torch.Tensor) -> bool:
     """A 2-D float Linear weight of a state dict (not the (J, 3) standardisation buffers)."""
     return t.is_floating_point() and t.ndim == 2 and not key.endswith(("mean", "std"))
-
-
-#: Suffix of the per-row scale stored beside an int8 weight (``<name>`` + this).
-INT8_SCALE_SUFFIX = ".int8_scale"
-
-
-def quantize_rows(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Every 2-D float weight as int8 with one float32 scale per output row.
-
-    ``W[i] ≈ q[i] * scale[i]`` with ``scale[i] = max_j |W[i, j]| / 127`` (1 for a zero
-    row) and ``q = round(W / scale)``: each weight is off by at most half a step of
-    its row's largest weight. Other tensors (biases, batch-norm buffers, the
-    standardisation statistics) are kept as they are. The scale of ``<name>`` is
-    stored as ``<name>.int8_scale``; :func:`dequantize_rows` undoes it.
-    """
-
-    out: dict[str, torch.Tensor] = {}
-    for k, t in state_dict.items():
-        if is_linear_weight(k, t):
-            w = t.float()
-            scale = w.abs().amax(dim=1) / 127.0
-            scale = torch.where(scale > 0, scale, torch.ones_like(scale))
-            out[k] = torch.round(w / scale[:, None]).clamp_(-127, 127).to(torch.int8)
-            out[k + INT8_SCALE_SUFFIX] = scale.float()
-        else:
-            out[k] = t
-    return out
-
-
-def dequantize_rows(
-    state_dict: dict[str, torch.Tensor], where: str = "state_dict"
-) -> dict[str, torch.Tensor]:
-    """Float32 weights from :func:`quantize_rows`' int8 ones (a no-op without either).
-
-    Raises:
-        CheckpointError: an int8 tensor that is not 2-D, an int8 weight without its
-            scale, a scale of another shape or with values that are not finite and
-            positive, or a scale without its weight.
-    """
-
-    scales = {k for k in state_dict if k.endswith(INT8_SCALE_SUFFIX)}
-    if not scales and not any(t.dtype == torch.int8 for t in state_dict.values()):
-        return state_dict
-    out = {k: t for k, t in state_dict.items() if k not in scales}
-    for k, t in state_dict.items():
-        if t.dtype != torch.int8:
-            continue
-        if t.ndim != 2:
-            raise CheckpointError(
-                f"{where}[{k}]: an int8 tensor of shape {tuple(t.shape)}; only 2-D Linear "
-                "weights are stored as int8 rows"
-            )
-        scale = state_dict.get(k + INT8_SCALE_SUFFIX)
-        if scale is None or scale.shape != (t.shape[0],) or not scale.is_floating_point():
-            got = "missing" if scale is None else f"{tuple(scale.shape)} {scale.dtype}"
-            raise CheckpointError(
-                f"{where}[{k}]: an int8 weight of shape {tuple(t.shape)} needs a float scale "
-                f"{k + INT8_SCALE_SUFFIX!r} of shape ({t.shape[0]},); got {got}"
-            )
-        if not bool((torch.isfinite(scale) & (scale > 0)).all()):
-            raise CheckpointError(
-                f"{where}[{k + INT8_SCALE_SUFFIX}]: holds NaN, inf or values <= 0; expected "
-                "one positive scale per row"
-            )
-        out[k] = t.float() * scale.float()[:, None]
-    int8 = {k for k, t in state_dict.items() if t.dtype == torch.int8}
-    orphans = sorted(k for k in scales if k[: -len(INT8_SCALE_SUFFIX)] not in int8)
-    if orphans:
-        raise CheckpointError(f"{where}: scales {orphans} have no int8 weight beside them")
-    return out
 
 
 def load_regressor(

@@ -58,7 +58,7 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from rposelib import distributed
-from rposelib.checkpoints import load_checkpoint, save_checkpoint
+from rposelib.checkpoints import INT8_SCALE_SUFFIX, load_checkpoint, save_checkpoint
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
 from rposelib.metrics import evaluate_frames
 from rposelib.pose3d.regressor import (
@@ -85,6 +85,7 @@ __all__ = [
     "train_regressor",
     "regression_loss",
     "strip_training_state",
+    "ship_bits",
     "with_overrides",
     "predict_lifted_set",
     "evaluate_lifted_set",
@@ -459,6 +460,19 @@ def train_regressor(
     return model, history
 
 
+def ship_bits(key: str) -> int:
+    """Bits per weight of a shipped int8 regressor (``strip_training_state(int8=True)``).
+
+    The hidden blocks (``blocks.*``, 93% of the weights) keep 7 bits: 127 levels per row,
+    which LZMA packs into about 6.4 bits a weight. The first and last layers keep 8. Chosen
+    on 2026-12-24 with ``python -m rposelib.benchmarks.regressor --shipped-accuracy 300``:
+    7-bit blocks moved the twelve shipped regressors' float32 mAP@10cm by -0.13 to +0.02
+    against 8 bits (6 bits in every layer: up to -0.58; 4 bits: up to -12.1) and shrink each
+    file by about 100 kB, which keeps ``data/`` within 10 MB (issue 15; ``data/README.md``).
+    """
+    return 7 if key.startswith("blocks.") else 8
+
+
 def strip_training_state(
     src: str | os.PathLike, dst: str | os.PathLike, half: bool = False, int8: bool = False
 ) -> Path:
@@ -470,9 +484,10 @@ def strip_training_state(
         half: store the Linear weights as float16 (halves the size; loading casts back
             to float32).
         int8: store the Linear weights as int8 with one float32 scale per output row
-            (:func:`~rposelib.pose3d.regressor.quantize_rows`; a quarter of the float32
-            size, the rounding error at most half a step of each row's largest weight;
-            loading dequantises). Takes precedence over ``half``.
+            (:func:`~rposelib.checkpoints.quantize_rows`, LZMA-packed, 7 bits in the hidden
+            blocks and 8 in the first and last layers, :func:`ship_bits`; about a fifth of
+            the float32 size, the rounding error at most half a step of each row's largest
+            weight; loading dequantises). Takes precedence over ``half``.
     """
 
     ck = load_checkpoint(src, kind="regressor")
@@ -481,12 +496,13 @@ def strip_training_state(
         extra.pop(k, None)
     sd = ck["state_dict"]
     if int8:
-        sd = quantize_rows(dequantize_rows(sd, f"{src} [state_dict]"))
+        sd = dequantize_rows(sd, f"{src} [state_dict]")
+        sd = quantize_rows(sd, select=is_linear_weight, bits=ship_bits)
     elif half:
         sd = dequantize_rows(sd, f"{src} [state_dict]")
         sd = {k: (t.half() if is_linear_weight(k, t) else t) for k, t in sd.items()}
     # the flags say what the file holds, whatever the source held
-    if any(t.dtype == torch.int8 for t in sd.values()):
+    if any(k.endswith(INT8_SCALE_SUFFIX) for k in sd):
         extra["stored_int8"] = True
     elif any(t.dtype == torch.float16 for t in sd.values()):
         extra["stored_half"] = True
