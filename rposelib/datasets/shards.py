@@ -956,7 +956,11 @@ def make_tiny(name: str, out: str | os.PathLike | None = None) -> Path:
         write_shards(checked(), tmp, recipe["shard_size"], meta)
         if folder.exists():
             shutil.rmtree(folder)
-        os.replace(tmp, folder)
+        try:
+            os.replace(tmp, folder)
+        except OSError:
+            if not _tiny_is_current(folder, recipe):  # else another process just made it
+                raise
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
