@@ -293,6 +293,11 @@ def quantize_rows(
         if not select(k, t):
             out[k] = t
             continue
+        if t.ndim < 2 or t.shape[0] == 0 or t.numel() == 0:
+            raise CheckpointError(
+                f"quantize_rows: {k!r} of shape {tuple(t.shape)} has no rows to quantise; "
+                "select weights of at least 2 dimensions"
+            )
         b = bits(k) if callable(bits) else bits
         if not (isinstance(b, int) and 2 <= b <= 8):
             raise CheckpointError(f"quantize_rows: bits for {k!r} must be 2-8, got {b!r}")
@@ -312,8 +317,9 @@ def quantize_rows(
 
 
 def _unpack_int8(where: str, k: str, blob: torch.Tensor, shape: torch.Tensor) -> torch.Tensor:
-    dims = tuple(int(d) for d in shape.tolist()) if shape.dtype == torch.int64 else ()
-    if shape.ndim != 1 or len(dims) < 2 or min(dims) < 1 or blob.dtype != torch.uint8:
+    ok = shape.dtype == torch.int64 and shape.ndim == 1
+    dims = tuple(int(d) for d in shape.tolist()) if ok else ()
+    if not ok or len(dims) < 2 or min(dims) < 1 or blob.dtype != torch.uint8:
         raise CheckpointError(
             f"{where}[{k}]: a packed int8 weight needs a 1-D uint8 stream and an int64 shape "
             f"{k + INT8_SHAPE_SUFFIX!r} of >= 2 positive sizes; got {blob.dtype} and "

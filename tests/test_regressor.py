@@ -328,6 +328,9 @@ def test_shipped_regressors_keep_7_bits_in_the_hidden_blocks(tmp_path) -> None:
             assert float((steps - steps.round()).abs().max()) < 1e-3, k  # on that grid
     with pytest.raises(CheckpointError, match="bits for 'fc.weight' must be 2-8"):
         quantize_rows({"fc.weight": torch.ones(2, 2)}, bits=9)
+    for t in (torch.ones(3), torch.ones(0, 4)):
+        with pytest.raises(CheckpointError, match="no rows to quantise"):
+            quantize_rows({"fc.bias": t}, select=lambda k, t: True)
 
 
 def test_dequantize_refuses_malformed_int8_tensors() -> None:
@@ -341,6 +344,7 @@ def test_dequantize_refuses_malformed_int8_tensors() -> None:
         "stream is damaged": {**p, "fc.weight": p["fc.weight"][:-3]},
         "its shape .3, 5. needs 15": {**p, shape: torch.tensor([3, 5])},
         ">= 2 positive sizes": {**p, shape: torch.tensor([12])},
+        "int64 shape": {**p, shape: torch.tensor(12)},
     }
     for msg, sd in cases.items():
         with pytest.raises(CheckpointError, match=msg):

@@ -133,6 +133,34 @@ def test_train3d_lifts_with_the_prior_it_is_given(tmp_path) -> None:
         _parser().parse_args(["train3d", "--prior", str(tmp_path / "missing.npz")])
 
 
+def test_train3d_pools_the_training_frames_of_a_mix(tmp_path) -> None:
+    from rposelib.checkpoints import load_checkpoint
+    from rposelib.errors import ConfigError
+    from rposelib.experiments.regressors import check_mix, train_synthetic_regressors  # trains
+
+    args = _parser().parse_args(["train3d", "--preset", "itop_v2", "--mix", "itop:30"])
+    assert args.mix == [("itop", 30)]
+    for bad in ("itop", "itop:0", "bogus:5", "itop:x"):
+        with pytest.raises(SystemExit):
+            _parser().parse_args(["train3d", "--mix", bad])
+    for bad in ([("itop", 5)], [("panoptic", 5), ("panoptic", 6)], [("panoptic", True)]):
+        with pytest.raises(ConfigError, match="mix entry"):
+            check_mix(bad, "itop")
+    with pytest.raises(ConfigError, match="one joint definition"):
+        check_mix([("panoptic_v2", 5)], "itop")
+    kw = dict(preset="itop", keypoints="gt", n_train=20, smoke=True, cache=tmp_path / "pairs")
+    train_synthetic_regressors(["rpose"], out=tmp_path / "plain", **kw)
+    train_synthetic_regressors(["rpose"], out=tmp_path / "mix", mix=[("itop_v2", 9)], **kw)
+    plain = load_checkpoint(tmp_path / "plain" / "compact-smoke-rpose.pt")["trained_on"]
+    mixed = load_checkpoint(tmp_path / "mix" / "compact-smoke-rpose.pt")["trained_on"]
+    assert "mix" not in plain and mixed["mix"] == [["itop_v2", 9]]
+    assert mixed["n_train_pairs"] > plain["n_train_pairs"]  # the mix preset's people were added
+    # resuming into the plain run's folder with a mix trains again: the data differ
+    train_synthetic_regressors(["rpose"], out=tmp_path / "plain", mix=[("itop_v2", 9)], **kw)
+    again = load_checkpoint(tmp_path / "plain" / "compact-smoke-rpose.pt")["trained_on"]
+    assert again["mix"] == [["itop_v2", 9]] and again["data_key"] == mixed["data_key"]
+
+
 def test_evaluate_a_realistic_preset_with_the_shipped_regressors_of_its_setting(tmp_path) -> None:
     from rposelib.experiments.regressors import (
         evaluate_regressors,  # evaluates (tiny set)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 
 import numpy as np
@@ -405,3 +406,21 @@ def test_rpose_generate_tiny(tmp_path, monkeypatch, capsys):
     assert main(["generate", "--tiny", "itop_test", "--refresh"]) == 0
     assert json.loads(path.read_text())["sets"]["itop_test"]["labels"][0] != "0" * 16
     assert len(load_tiny("itop_test")) == 2
+
+
+def test_make_tiny_remakes_a_damaged_set_and_refuses_a_foreign_folder(tmp_path, monkeypatch):
+    _tiny_world(tmp_path, monkeypatch)
+    folder = tiny_path("itop_test")
+    (folder / "shard-00001.npz").unlink()  # damaged: the manifest lists it
+    assert len(load_tiny("itop_test")) == 2  # made again instead of an error
+    (folder / "notes.txt").write_text("mine")
+    (folder / "shard-manifest.json").unlink()  # no longer current
+    with pytest.raises(DataFormatError, match="holds more than a shard set"):
+        load_tiny("itop_test")
+    assert (folder / "notes.txt").read_text() == "mine"  # nothing of the user's deleted
+    left = tmp_path / "synth" / ".itop_test.making-1"
+    left.mkdir()
+    (folder / "notes.txt").unlink()
+    os.utime(left, (0, 0))  # a killed run's temporary folder, long ago
+    load_tiny("itop_test")
+    assert not left.exists()

@@ -74,7 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="*",
         choices=TINY_DATASETS,
         metavar="NAME",
-        help="instead of --preset/--frames/--out: (re)make the tiny sets NAME (default all: "
+        help="instead of --preset/--frames/--out (and the options that shape a set: those "
+        "come from the recipe): (re)make the tiny sets NAME (default all: "
         f"{', '.join(TINY_DATASETS)}) in data/synth/ from data/synth/tiny.json, checking "
         "each frame's fingerprints",
     )

@@ -9,6 +9,8 @@ is the paper's plain lifting), caches the pairs in ``build/pairs/`` and trains t
 variants (compact CPU setting by default, ``--paper`` for the paper's).
 Checkpoints go to ``build/regressor/<setting>-<variant>.pt`` beside the fitted
 ``prior.npz``. The work is :func:`rposelib.experiments.regressors.train_synthetic_regressors`.
+``--mix PRESET:N ...`` pools training frames of other presets with ``--preset``'s (both
+worlds, e.g. ``--preset itop_v2 --mix itop:8000``); validation and test stay on ``--preset``.
 
 Fine-tuning on real labelled frames of any reader (:func:`rposelib.experiments.regressors.
 finetune_regressors`): ``--init`` names the regressors to start from, ``--data`` the frames::
@@ -36,7 +38,7 @@ from rposelib.cli.args import (
     positive_float,
     positive_int,
 )
-from rposelib.errors import ConfigError
+from rposelib.errors import ConfigError, RposeError
 from rposelib.experiments.regressors import (
     DEFAULT_OUT,
     finetune_regressors,
@@ -45,6 +47,7 @@ from rposelib.experiments.regressors import (
 from rposelib.pipeline import PIPELINE_SETTINGS
 from rposelib.pose3d.lifting import MAX_LIFT_METRES, LiftOptions
 from rposelib.pose3d.regressor import CONFIG_RANGES, VARIANTS
+from rposelib.synth.scene import PRESETS, get_preset
 
 __all__ = ["register", "max_gap_arg"]
 
@@ -120,8 +123,24 @@ def _cmd(args: argparse.Namespace) -> int:
         smoke=args.smoke,
         device=args.device,
         threads=args.threads,
+        mix=args.mix,
     )
     return 0
+
+
+def _mix_item(text: str) -> tuple[str, int]:
+    """``--mix PRESET:N`` (argparse type): a known preset and a positive frame count."""
+    name, sep, count = text.rpartition(":")
+    try:
+        get_preset(name)
+        n = int(count)
+    except (RposeError, ValueError):
+        n = 0
+    if not sep or n < 1:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected PRESET:FRAMES with a preset of {sorted(PRESETS)} and FRAMES >= 1"
+        )
+    return name, n
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -225,5 +244,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "of the preset's name, else one fitted on the preset's labels; panoptic_v2, whose "
         "labels follow Panoptic's definitions while the detector's landmarks follow ITOP's, "
         "lifts with the ITOP-anatomy data/prior/panoptic_synth.npz)",
+    )
+    p.add_argument(
+        "--mix",
+        nargs="+",
+        type=_mix_item,
+        default=[],
+        metavar="PRESET:N",
+        help="further training frames from other presets, pooled with --preset's (e.g. "
+        "--preset itop_v2 --mix itop:8000); same 2D source, prior and lifting; validation "
+        "and test stay on --preset",
     )
     p.set_defaults(func=_cmd)

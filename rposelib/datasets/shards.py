@@ -57,6 +57,7 @@ import json
 import lzma
 import os
 import shutil
+import time
 import warnings
 import zipfile
 from collections import OrderedDict, deque
@@ -889,8 +890,18 @@ def tiny_recipe(name: str) -> dict:
     return entry
 
 
+def _age_s(path: Path) -> float:
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
 def _tiny_is_current(folder: Path, recipe: dict) -> bool:
-    prog = shard_progress(folder)
+    try:
+        prog = shard_progress(folder)
+    except DataFormatError:  # a damaged set (a shard missing or changed) is made again
+        return False
     return bool(
         prog.exists and prog.complete and (prog.meta or {}).get("recipe") == _json_sha(recipe)
     )
@@ -913,7 +924,8 @@ def make_tiny(name: str, out: str | os.PathLike | None = None) -> Path:
 
     Args:
         name: one of :data:`TINY_DATASETS`.
-        out: target folder; replaced if it holds an older set.
+        out: target folder; replaced if it holds an older shard set; anything else there
+            is refused.
 
     Raises:
         DataFormatError: the labels differ from the recipe's (see above), or a bad recipe.
@@ -923,10 +935,22 @@ def make_tiny(name: str, out: str | os.PathLike | None = None) -> Path:
 
     recipe = tiny_recipe(name)
     folder = Path(out) if out is not None else DATA_DIR / "synth" / name
+    if folder.exists() and not (
+        folder.is_dir()
+        and all(p.name.startswith("shard-") and p.is_file() for p in folder.iterdir())
+    ):
+        raise DataFormatError(
+            f"{folder} exists and holds more than a shard set (files other than shard-*); "
+            "move it away before making the tiny set there"
+        )
     folder.parent.mkdir(parents=True, exist_ok=True)
+    leftovers = [*folder.parent.glob(f".{folder.name}.making-*")]
+    leftovers += folder.parent.glob(f".{folder.name}.stale-*")
+    for old in leftovers:
+        # another process's temporary folder: ours, or left by a run that was killed
+        if old.is_dir() and (old.name.endswith(f"-{os.getpid()}") or _age_s(old) > 3600):
+            shutil.rmtree(old, ignore_errors=True)
     tmp = folder.parent / f".{folder.name}.making-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
     depth_off: list[int] = []
 
     def checked() -> Iterator[Frame]:
@@ -954,13 +978,17 @@ def make_tiny(name: str, out: str | os.PathLike | None = None) -> Path:
     }
     try:
         write_shards(checked(), tmp, recipe["shard_size"], meta)
-        if folder.exists():
-            shutil.rmtree(folder)
-        try:
-            os.replace(tmp, folder)
-        except OSError:
-            if not _tiny_is_current(folder, recipe):  # else another process just made it
-                raise
+        if not _tiny_is_current(folder, recipe):  # else another process made it meanwhile
+            if folder.exists():
+                # moved aside first, so the folder's name never holds a half-deleted set
+                stale = folder.parent / f".{folder.name}.stale-{os.getpid()}"
+                os.replace(folder, stale)
+                shutil.rmtree(stale, ignore_errors=True)
+            try:
+                os.replace(tmp, folder)
+            except OSError:
+                if not _tiny_is_current(folder, recipe):  # another process was quicker
+                    raise
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -986,10 +1014,10 @@ def refresh_tiny_recipe(names: Iterable[str] = TINY_DATASETS) -> Path:
     from rposelib.synth.generate import iter_frames
 
     path = tiny_recipe_path()
-    doc = json.loads(path.read_text(encoding="utf-8"))
     names = list(names)
-    for name in names:
-        entry = tiny_recipe(name)
+    entries = {name: tiny_recipe(name) for name in names}  # every entry checked first
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    for name, entry in entries.items():
         prints = [
             frame_fingerprints(f)
             for f in iter_frames(entry["preset"], entry["frames"], entry["seed"])
@@ -997,7 +1025,9 @@ def refresh_tiny_recipe(names: Iterable[str] = TINY_DATASETS) -> Path:
         entry["labels"] = [a for a, _ in prints]
         entry["depth"] = [b for _, b in prints]
         doc["sets"][name] = entry
-        path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    os.replace(tmp, path)  # written once, whole
     for name in names:
         make_tiny(name)
     return path

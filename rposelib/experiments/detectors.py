@@ -203,8 +203,9 @@ def publish_detector(
             published copy (and while tuning), instead of the checkpoint's; recorded in
             ``trained_on["input_scale_set"]`` with the one it replaced.
         precision: how the weights of the copy are stored (loading gives float32 either
-            way): ``"float32"``; ``"float16"`` (every float tensor of at least 2 dimensions,
-            half the size, ``extra["stored_half"]``); ``"int8"`` (LZMA-packed int8 rows,
+            way): ``"float32"``; ``"float16"`` (every float weight of at least 2 dimensions,
+            :func:`rposelib.checkpoints.is_weight_matrix`; half the size,
+            ``extra["stored_half"]``); ``"int8"`` (LZMA-packed int8 rows,
             one scale per output channel, :func:`rposelib.checkpoints.quantize_rows`, about
             a quarter of the size, ``extra["stored_int8"]``). ``None`` copies them as the
             source holds them.

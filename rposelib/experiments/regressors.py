@@ -21,6 +21,7 @@ pairs first and the other ranks read its cache; only rank 0 prints and writes fi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ from rposelib.experiments.synthetic import SPLIT_SEEDS, prepare_synth_experiment
 from rposelib.metrics import tables_to_markdown
 from rposelib.pose3d.lifting import LiftOptions
 from rposelib.pose3d.pairs import (
+    LiftedSet,
     build_lifted_set,
     cached_lifted_set,
     frames_fingerprint,
@@ -65,6 +67,7 @@ __all__ = [
     "evaluate_regressors",
     "ship_regressors",
     "shipped_setting",
+    "check_mix",
     "SHIP_PRECISIONS",
     "regressor_files",
     "finetune_regressors",
@@ -128,6 +131,7 @@ def train_synthetic_regressors(
     smoke: bool = False,
     device: str = "cpu",
     threads: int | None = 1,
+    mix: Sequence[tuple[str, int]] = (),
 ) -> str:
     """Train the regressor variants on synthetic pairs; returns the test tables as Markdown.
 
@@ -151,7 +155,13 @@ def train_synthetic_regressors(
         smoke: tiny data and epochs (also when the smoke switch is on).
         device: torch device to train on.
         threads: torch threads (None or 0 = torch's default).
+        mix: ``(preset, frames)`` pairs of further training frames from other presets
+            (e.g. ``[("itop", 8000)]`` beside ``preset="itop_v2"``), made with the same 2D
+            source, prior and lifting (training seed of each preset's stream, cached alike)
+            and pooled with the preset's own; validation and test stay on ``preset``.
+            Recorded in the checkpoints' ``trained_on["mix"]``.
     """
+    mix = check_mix(mix, preset)
     dev = torch_device(device)  # fail before any frame is made
     with distributed.session(dev) as where:
         if threads:
@@ -187,6 +197,27 @@ def train_synthetic_regressors(
                 lift_options=lift_options,
                 prior=None if prior is None else LimbPrior.load(prior),
             )
+            if smoke:
+                mix = [(p, min(n, 50)) for p, n in mix]
+            for other, n in mix:
+                extra = synth_lifted_sets(
+                    other,
+                    n,
+                    seed + SPLIT_SEEDS["train"],
+                    source,
+                    exp.prior,
+                    modes=tuple(exp.train),
+                    cache_dir=cache,
+                    lift_options=exp.lift_options,
+                )
+                for m, own in exp.train.items():
+                    pooled = LiftedSet.concatenate([own, extra[m]])
+                    # the key checkpoints resume by covers every part of the pool
+                    pooled.info["key"] = {"pooled": [own.info.get("key"), extra[m].info.get("key")]}
+                    exp.train[m] = pooled
+        if mix:
+            pooled = ", ".join(f"{n} {p}" for p, n in mix)
+            distributed.main_print(f"training frames: {n_train} {preset} + {pooled}")
         distributed.main_print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
         out = Path(out)
         if where.is_main:
@@ -198,7 +229,12 @@ def train_synthetic_regressors(
             base,
             out,
             resume=resume,
-            trained_on={"preset": preset, "seed": seed, "n_train_frames": n_train},
+            trained_on={
+                "preset": preset,
+                "seed": seed,
+                "n_train_frames": n_train,
+                **({"mix": [[p, n] for p, n in mix]} if mix else {}),
+            },
             device=dev,
         )
         for v, (_, hist) in res.items():
@@ -219,6 +255,35 @@ def train_synthetic_regressors(
         distributed.main_print(text)
         distributed.main_print(f"checkpoints in {out}")
         return text
+
+
+def check_mix(mix: Sequence[tuple[str, int]], preset: str) -> list[tuple[str, int]]:
+    """``train_synthetic_regressors``' ``mix``, checked: known presets other than ``preset``,
+    each once, with a positive frame count and ``preset``'s joint definition.
+
+    Raises:
+        ConfigError: naming the bad entry.
+    """
+    out: list[tuple[str, int]] = []
+    for item in mix:
+        if not (isinstance(item, tuple | list) and len(item) == 2):
+            raise ConfigError(f"mix entry {item!r}: expected (preset, frames)")
+        name, n = item
+        get_preset(str(name))  # ConfigError for an unknown preset
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"mix entry {item!r}: frames must be a positive integer")
+        if name == preset or name in [p for p, _ in out]:
+            raise ConfigError(
+                f"mix entry {item!r}: {name!r} is the trained preset or appears twice"
+            )
+        ours, theirs = get_preset(preset).joints, get_preset(str(name)).joints
+        if ours != theirs:
+            raise ConfigError(
+                f"mix entry {item!r}: {name!r} labels {theirs} joints, {preset!r} {ours} "
+                "joints; a pool must share one joint definition"
+            )
+        out.append((str(name), int(n)))
+    return out
 
 
 def shipped_setting(preset: str) -> str:

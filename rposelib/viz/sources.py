@@ -1,8 +1,8 @@
 """Where the frames and predictions shown by the viewers come from.
 
 * :func:`load_test_frames` — the embedded tiny test set of a preset
-  (``data/synth/<preset>_test``) when it is there, else freshly generated
-  synthetic frames (:func:`rposelib.synth.generate`).
+  (``data/synth/<preset>_test``, generated from its recipe on first use) when it can be
+  had, else freshly generated synthetic frames (:func:`rposelib.synth.generate`).
 * :func:`pipeline_predictions` — the trained pipeline's people, aligned with
   the ground truth, when its shipped checkpoints exist; otherwise ``None``
   plus the reason, so a notebook can fall back to
