@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import zipfile
 
 import numpy as np
@@ -424,3 +426,17 @@ def test_make_tiny_remakes_a_damaged_set_and_refuses_a_foreign_folder(tmp_path, 
     os.utime(left, (0, 0))  # a killed run's temporary folder, long ago
     load_tiny("itop_test")
     assert not left.exists()
+
+
+def test_a_tiny_sets_folder_path_makes_the_set(tmp_path, monkeypatch, capsys):
+    from rposelib.cli import main
+    from rposelib.datasets.shards import frames_from_spec, missing_tiny_folder
+
+    _tiny_world(tmp_path, monkeypatch)
+    folder = tmp_path / "synth" / "itop_test"
+    assert missing_tiny_folder(folder) == "itop_test" and missing_tiny_folder(tmp_path) is None
+    assert len(frames_from_spec(str(folder))) == 2 and missing_tiny_folder(folder) is None
+    shutil.rmtree(folder)
+    assert main(["inspect", str(folder)]) == 0  # rpose inspect data/synth/itop_test, fresh
+    out = capsys.readouterr().out
+    assert "synthetic shards" in out and re.search(r"frames: +2\n", out) and folder.is_dir()

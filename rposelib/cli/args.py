@@ -26,7 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rposelib.config import BUILD_DIR, torch_device
-from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS
+from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS, missing_tiny_folder, tiny_path
 from rposelib.errors import ConfigError, RposeError
 from rposelib.synth.scene import PRESETS, get_preset
 
@@ -163,8 +163,11 @@ def int_list(lo: int = 1, hi: int = MAX_COUNT) -> Callable[[str], tuple[int, ...
 
 # -- input paths -----------------------------------------------------------------------------
 def existing_path(text: str) -> Path:
-    """A file or folder that exists."""
+    """A file or folder that exists (a tiny set's folder ``data/synth/<name>`` is made first)."""
     p = Path(nonempty(text)).expanduser()
+    name = missing_tiny_folder(p)
+    if name is not None:
+        tiny_path(name)  # generated from its recipe (data/synth/tiny.json)
     if not p.exists():
         raise argparse.ArgumentTypeError(f"{p} does not exist")
     return p
@@ -213,7 +216,7 @@ def frame_spec(text: str) -> str:
                 int_list(1)(value) if key == "subjects" else positive_int(value)
             except argparse.ArgumentTypeError as exc:
                 raise argparse.ArgumentTypeError(f"{text!r}: {key}= {exc}") from None
-    if not Path(base).exists() and base not in TINY_DATASETS:
+    if not Path(base).exists() and base not in TINY_DATASETS and not missing_tiny_folder(base):
         raise argparse.ArgumentTypeError(
             f"{base!r} does not exist and is not one of the tiny sets {list(TINY_DATASETS)}"
         )

@@ -97,6 +97,7 @@ __all__ = [
     "load_tiny",
     "tiny_path",
     "make_tiny",
+    "missing_tiny_folder",
     "refresh_tiny_recipe",
     "tiny_recipe",
     "frame_fingerprints",
@@ -1048,6 +1049,19 @@ def tiny_path(name: str, make: bool = True) -> Path:
     return folder
 
 
+def missing_tiny_folder(path: str | os.PathLike) -> str | None:
+    """The tiny set whose folder ``path`` is (``data/synth/<name>``) while it is not made yet,
+    else None: readers given that path make the set first (``rpose inspect data/synth/itop_test``
+    in a fresh clone)."""
+    p = Path(path).expanduser()
+    if p.exists():
+        return None
+    for name in TINY_DATASETS:
+        if p.resolve() == (DATA_DIR / "synth" / name).resolve():
+            return name
+    return None
+
+
 def load_tiny(name: str) -> list[Frame]:
     """Frames of an embedded tiny dataset: ``itop_train``, ``itop_test``, ``panoptic_train``
     or ``panoptic_test`` (generated from ``data/synth/tiny.json`` on first use; see
@@ -1120,8 +1134,8 @@ def frames_from_spec(spec: str | Path) -> list[Frame]:
                 subjects = None
         else:
             frames = list(load_frames(path))
-    elif text in TINY_DATASETS:
-        frames = list(load_tiny(text))
+    elif text in TINY_DATASETS or missing_tiny_folder(path):
+        frames = list(load_tiny(text if text in TINY_DATASETS else missing_tiny_folder(path)))
     else:
         raise ConfigError(
             f"{text!r}: no such shard folder, and not one of the tiny sets {list(TINY_DATASETS)}"
