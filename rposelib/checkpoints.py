@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rposelib.errors import CheckpointError
+from rposelib.errors import CheckpointError, ConfigError
 
 __all__ = [
     "FORMAT",
@@ -45,6 +45,9 @@ __all__ = [
     "quantize_rows",
     "dequantize_rows",
     "is_weight_matrix",
+    "store_weights",
+    "storage_flags",
+    "PRECISIONS",
 ]
 
 FORMAT = "rposelib-checkpoint-v1"
@@ -386,4 +389,45 @@ def dequantize_rows(
     orphans = sorted(k for k in scales | shapes if k.rsplit(".int8_", 1)[0] not in done)
     if orphans:
         raise CheckpointError(f"{where}: {orphans} have no int8 weight beside them")
+    return out
+
+
+#: How :func:`store_weights` may store the weights of a shipped checkpoint.
+PRECISIONS = ("float32", "float16", "int8")
+
+
+def store_weights(
+    state_dict: Mapping[str, torch.Tensor],
+    precision: str,
+    where: str = "state_dict",
+    select: Callable[[str, torch.Tensor], bool] = is_weight_matrix,
+    bits: int | Callable[[str], int] = 8,
+) -> dict[str, torch.Tensor]:
+    """The weights ``select`` picks stored as ``precision``, whatever the source held.
+
+    ``"float32"``, ``"float16"`` (half the size; loading casts back) or ``"int8"``
+    (:func:`quantize_rows` with ``bits``, packed). Int8 rows in the source are dequantised
+    first; other tensors are kept as they are.
+
+    Raises:
+        ConfigError: an unknown ``precision``.
+        CheckpointError: malformed int8 weights in the source (``where`` names them).
+    """
+    if precision not in PRECISIONS:
+        raise ConfigError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    sd = dequantize_rows(state_dict, where)
+    if precision == "int8":
+        return quantize_rows(sd, select=select, bits=bits)
+    dtype = torch.float16 if precision == "float16" else torch.float32
+    return {k: (t.to(dtype) if select(k, t) else t) for k, t in sd.items()}
+
+
+def storage_flags(extra: Mapping[str, Any] | None, state_dict: Mapping[str, torch.Tensor]) -> dict:
+    """A copy of a checkpoint's ``extra`` whose ``stored_int8`` / ``stored_half`` say what
+    ``state_dict`` holds (int8 rows, else any float16 tensor), whatever they said before."""
+    out = {k: v for k, v in (extra or {}).items() if k not in ("stored_int8", "stored_half")}
+    if any(k.endswith(INT8_SCALE_SUFFIX) for k in state_dict):
+        out["stored_int8"] = True
+    elif any(t.dtype == torch.float16 for t in state_dict.values()):
+        out["stored_half"] = True
     return out

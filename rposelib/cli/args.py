@@ -26,7 +26,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rposelib.config import BUILD_DIR, torch_device
-from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS, missing_tiny_folder, tiny_path
+from rposelib.datasets.shards import (
+    SPEC_FILTERS,
+    TINY_DATASETS,
+    make_if_tiny_folder,
+    missing_tiny_folder,
+)
 from rposelib.errors import ConfigError, RposeError
 from rposelib.synth.scene import PRESETS, get_preset
 
@@ -165,9 +170,7 @@ def int_list(lo: int = 1, hi: int = MAX_COUNT) -> Callable[[str], tuple[int, ...
 def existing_path(text: str) -> Path:
     """A file or folder that exists (a tiny set's folder ``data/synth/<name>`` is made first)."""
     p = Path(nonempty(text)).expanduser()
-    name = missing_tiny_folder(p)
-    if name is not None:
-        tiny_path(name)  # generated from its recipe (data/synth/tiny.json)
+    make_if_tiny_folder(p)  # generated from its recipe (data/synth/tiny.json)
     if not p.exists():
         raise argparse.ArgumentTypeError(f"{p} does not exist")
     return p

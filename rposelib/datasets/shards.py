@@ -98,6 +98,7 @@ __all__ = [
     "tiny_path",
     "make_tiny",
     "missing_tiny_folder",
+    "make_if_tiny_folder",
     "refresh_tiny_recipe",
     "tiny_recipe",
     "frame_fingerprints",
@@ -222,12 +223,8 @@ def write_shard(
     encoding, depth_arr = _encode_depth(depths, int(compression))
     instance = np.zeros(depths.shape, dtype=np.uint8)
     for k, f in enumerate(frames):
-        cover = np.zeros(shape, dtype=np.int16)
-        for i, p in enumerate(f.people):
-            if p.mask is not None:
-                cover += p.mask
-                instance[k][p.mask] = i + 1
-        if cover.max(initial=0) > 1:
+        instance[k], overlap = _instance_map(f)
+        if overlap:
             raise ShapeError(
                 f"write_shard({path}): frame {k} has people whose masks overlap; "
                 "shards store masks as an instance map"
@@ -269,6 +266,18 @@ def write_shard(
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def _instance_map(frame: Frame) -> tuple[np.ndarray, bool]:
+    """(H, W) uint8 person index + 1 of the mask covering each pixel (0 = none), and whether
+    the people's masks overlap (a later person's index then wins)."""
+    inst = np.zeros(frame.depth.shape, dtype=np.uint8)
+    cover = np.zeros(frame.depth.shape, dtype=np.int16)
+    for i, p in enumerate(frame.people):
+        if p.mask is not None:
+            cover += p.mask
+            inst[p.mask] = i + 1
+    return inst, bool(cover.max(initial=0) > 1)
 
 
 def _write_npz_compressed(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -851,11 +860,7 @@ def frame_fingerprints(frame: Frame) -> tuple[str, str]:
     h.update(_json_sha([frame.camera.to_dict(), frame.meta]).encode())
     d = hashlib.sha256()
     d.update(np.rint(np.asarray(frame.depth, np.float64) * 1000.0).astype("<u2").tobytes())
-    inst = np.zeros(frame.depth.shape, np.uint8)
-    for k, p in enumerate(frame.people):
-        if p.mask is not None:
-            inst[p.mask] = k + 1
-    d.update(inst.tobytes())
+    d.update(_instance_map(frame)[0].tobytes())
     return h.hexdigest()[:16], d.hexdigest()[:16]
 
 
@@ -1051,8 +1056,7 @@ def tiny_path(name: str, make: bool = True) -> Path:
 
 def missing_tiny_folder(path: str | os.PathLike) -> str | None:
     """The tiny set whose folder ``path`` is (``data/synth/<name>``) while it is not made yet,
-    else None: readers given that path make the set first (``rpose inspect data/synth/itop_test``
-    in a fresh clone)."""
+    else None (see :func:`make_if_tiny_folder`)."""
     p = Path(path).expanduser()
     if p.exists():
         return None
@@ -1060,6 +1064,14 @@ def missing_tiny_folder(path: str | os.PathLike) -> str | None:
         if p.resolve() == (DATA_DIR / "synth" / name).resolve():
             return name
     return None
+
+
+def make_if_tiny_folder(path: str | os.PathLike) -> None:
+    """Make the tiny set whose not yet made folder ``path`` is, so that readers given the path
+    find it (``rpose inspect data/synth/itop_test`` in a fresh clone); else nothing."""
+    name = missing_tiny_folder(path)
+    if name is not None:
+        tiny_path(name)
 
 
 def load_tiny(name: str) -> list[Frame]:
@@ -1115,6 +1127,7 @@ def frames_from_spec(spec: str | Path) -> list[Frame]:
     text, filters = _spec_filters(str(spec))
     path = Path(text)
     subjects = _ints(str(spec), "subjects", filters["subjects"]) if "subjects" in filters else None
+    make_if_tiny_folder(path)
     if path.exists():
         # imported here: the UTD reader needs torch and scipy, which shards alone do not
         from rposelib.datasets.utd import UTDDataset, is_mapped_npz, is_utd_path, load_mapped_npz
@@ -1134,8 +1147,8 @@ def frames_from_spec(spec: str | Path) -> list[Frame]:
                 subjects = None
         else:
             frames = list(load_frames(path))
-    elif text in TINY_DATASETS or missing_tiny_folder(path):
-        frames = list(load_tiny(text if text in TINY_DATASETS else missing_tiny_folder(path)))
+    elif text in TINY_DATASETS:
+        frames = list(load_tiny(text))
     else:
         raise ConfigError(
             f"{text!r}: no such shard folder, and not one of the tiny sets {list(TINY_DATASETS)}"

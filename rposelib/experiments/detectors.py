@@ -23,16 +23,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from rposelib import distributed
 from rposelib.checkpoints import (
-    INT8_SCALE_SUFFIX,
-    dequantize_rows,
-    is_weight_matrix,
+    PRECISIONS,
     load_checkpoint,
-    quantize_rows,
     save_checkpoint,
+    storage_flags,
+    store_weights,
 )
 from rposelib.config import torch_device
 from rposelib.datasets.shards import frames_from_spec
@@ -52,9 +50,6 @@ from rposelib.pose2d.train import (
 from rposelib.synth import iter_frames
 
 __all__ = ["synth_samples", "train_detector", "publish_detector", "PRECISIONS"]
-
-#: How :func:`publish_detector` may store the weights (``rpose publish2d --precision``).
-PRECISIONS = ("float32", "float16", "int8")
 
 
 def synth_samples(
@@ -251,21 +246,8 @@ def publish_detector(
         extra["grouping_tuning"] = [{"params": p, "mean_f": f} for p, f in table]
     sd = ck["state_dict"]
     if precision is not None:
-        if precision not in PRECISIONS:
-            raise ConfigError(f"precision must be one of {PRECISIONS}, got {precision!r}")
-        sd = dequantize_rows(sd, f"{src} [state_dict]")
-        sd = {k: t.float() if t.is_floating_point() else t for k, t in sd.items()}
-        if precision == "int8":
-            sd = quantize_rows(sd)
-        elif precision == "float16":
-            sd = {k: t.half() if is_weight_matrix(k, t) else t for k, t in sd.items()}
-    # the flags say what the file holds, whatever the source held
-    extra.pop("stored_int8", None)
-    extra.pop("stored_half", None)
-    if any(k.endswith(INT8_SCALE_SUFFIX) for k in sd):
-        extra["stored_int8"] = True
-    elif any(t.dtype == torch.float16 for t in sd.values()):
-        extra["stored_half"] = True
+        sd = store_weights(sd, precision, f"{src} [state_dict]")
+    extra = storage_flags(extra, sd)  # what the file holds, whatever the source held
     save_checkpoint(dst, ck["model"], config, sd, trained_on=prov, extra=extra, kind="pose2d")
     return {
         "input_scale": config.get("input_scale"),

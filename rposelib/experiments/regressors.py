@@ -216,8 +216,8 @@ def train_synthetic_regressors(
                     pooled.info["key"] = {"pooled": [own.info.get("key"), extra[m].info.get("key")]}
                     exp.train[m] = pooled
         if mix:
-            pooled = ", ".join(f"{n} {p}" for p, n in mix)
-            distributed.main_print(f"training frames: {n_train} {preset} + {pooled}")
+            others = ", ".join(f"{n} {p}" for p, n in mix)
+            distributed.main_print(f"training frames: {n_train} {preset} + {others}")
         distributed.main_print(f"lifting: {LiftOptions.from_record(exp.lift_options).describe()}")
         out = Path(out)
         if where.is_main:
@@ -265,24 +265,24 @@ def check_mix(mix: Sequence[tuple[str, int]], preset: str) -> list[tuple[str, in
         ConfigError: naming the bad entry.
     """
     out: list[tuple[str, int]] = []
+    ours = get_preset(preset).joints
     for item in mix:
         if not (isinstance(item, tuple | list) and len(item) == 2):
             raise ConfigError(f"mix entry {item!r}: expected (preset, frames)")
-        name, n = item
-        get_preset(str(name))  # ConfigError for an unknown preset
+        name, n = str(item[0]), item[1]
+        theirs = get_preset(name).joints  # ConfigError for an unknown preset
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"mix entry {item!r}: frames must be a positive integer")
         if name == preset or name in [p for p, _ in out]:
             raise ConfigError(
                 f"mix entry {item!r}: {name!r} is the trained preset or appears twice"
             )
-        ours, theirs = get_preset(preset).joints, get_preset(str(name)).joints
         if ours != theirs:
             raise ConfigError(
                 f"mix entry {item!r}: {name!r} labels {theirs} joints, {preset!r} {ours} "
                 "joints; a pool must share one joint definition"
             )
-        out.append((str(name), int(n)))
+        out.append((name, n))
     return out
 
 

@@ -58,7 +58,7 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from rposelib import distributed
-from rposelib.checkpoints import INT8_SCALE_SUFFIX, load_checkpoint, save_checkpoint
+from rposelib.checkpoints import load_checkpoint, save_checkpoint, storage_flags, store_weights
 from rposelib.errors import CheckpointError, ConfigError, ShapeError, describe_array
 from rposelib.metrics import evaluate_frames
 from rposelib.pose3d.regressor import (
@@ -67,11 +67,9 @@ from rposelib.pose3d.regressor import (
     PoseRegressor,
     RegressorConfig,
     Standardizer,
-    dequantize_rows,
     fit_standardizer,
     is_linear_weight,
     load_regressor,
-    quantize_rows,
     save_regressor,
 )
 from rposelib.skeleton import FLIP_PERM, TORSO
@@ -492,20 +490,14 @@ def strip_training_state(
 
     ck = load_checkpoint(src, kind="regressor")
     extra = dict(ck.get("extra") or {})
-    for k in ("optimizer", "scheduler", "torch_rng", "shuffle_rng", "stored_half", "stored_int8"):
+    for k in ("optimizer", "scheduler", "torch_rng", "shuffle_rng"):
         extra.pop(k, None)
     sd = ck["state_dict"]
-    if int8:
-        sd = dequantize_rows(sd, f"{src} [state_dict]")
-        sd = quantize_rows(sd, select=is_linear_weight, bits=ship_bits)
-    elif half:
-        sd = dequantize_rows(sd, f"{src} [state_dict]")
-        sd = {k: (t.half() if is_linear_weight(k, t) else t) for k, t in sd.items()}
-    # the flags say what the file holds, whatever the source held
-    if any(k.endswith(INT8_SCALE_SUFFIX) for k in sd):
-        extra["stored_int8"] = True
-    elif any(t.dtype == torch.float16 for t in sd.values()):
-        extra["stored_half"] = True
+    if int8 or half:
+        precision = "int8" if int8 else "float16"
+        where = f"{src} [state_dict]"
+        sd = store_weights(sd, precision, where, select=is_linear_weight, bits=ship_bits)
+    extra = storage_flags(extra, sd)  # what the file holds, whatever the source held
     return save_checkpoint(
         dst,
         ck["model"],
