@@ -130,7 +130,7 @@ def test_structured_light_range_ends_at_the_device_limit():
 def test_structured_light_dropouts_follow_reflectance():
     clean = wall(CAM_SL, 3.0)
     refl = np.full(CAM_SL.shape, 0.7, np.float32)
-    refl[:, :160] = 0.04
+    refl[:, :160] = 0.02  # a near-black absorbing surface
     out = XTION_ITOP.apply(clean, np.random.default_rng(0), CAM_SL, refl)
     dark, light = (out[:, 10:150] == 0).mean(), (out[:, 170:310] == 0).mean()
     assert dark > 0.5 and light < 0.02

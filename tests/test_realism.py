@@ -439,3 +439,43 @@ def test_benchmark_says_where_it_looked_when_the_folder_is_missing(tmp_path, mon
     assert f"looked for {tmp_path / 'absent'}" in out
     assert "| statistic | itop (2) |" in out
     assert "| Head |" in out
+
+
+def test_frames_are_grouped_by_their_device():
+    from rposelib.benchmarks import realism
+    from rposelib.synth import make_frame
+
+    # the realistic ITOP-like preset records its device per frame; the first world does not
+    first = make_frame("itop", 0, 0)
+    assert "device" not in first.meta
+    assert realism.sensor_of_frame(first) == "xtion"
+    seen = {realism.sensor_of_frame(make_frame("itop_v2", 0, i)) for i in range(12)}
+    assert seen == {"xtion", "kinect_v1"}
+    assert realism.sensor_of_frame(make_frame("panoptic_v2", 0, 0)) == "kinect_v2"
+    odd = make_frame("itop_v2", 0, 0)
+    odd.meta["device"] = "lidar"
+    with pytest.raises(RposeError, match="'lidar'"):
+        realism.sensor_of_frame(odd)
+
+
+def test_a_preset_of_two_devices_gets_a_column_for_each(tmp_path, monkeypatch):
+    from rposelib.benchmarks import realism
+
+    widths = {"xtion": 0.55, "kinect_v1": 0.45}
+    sensors = ["xtion", "kinect_v1", "xtion", "xtion"]
+
+    def fake(name, n, detector, seed=realism.SEED):
+        rows = [dict.fromkeys(realism.ROWS, math.nan) | {"people": 1.0} for _ in sensors]
+        for r, s in zip(rows, sensors, strict=True):
+            r["width_chest_m"] = widths[s]
+        kps = [np.zeros((1, NUM_JOINTS, 3), np.float32) for _ in sensors]
+        return rows, kps, list(sensors)
+
+    monkeypatch.setattr(realism, "PRESETS", {"itop_v2": None})
+    monkeypatch.setattr(realism, "measure_preset", fake)
+    out = realism.run(quick=True, real=tmp_path / "absent", frames=4)
+    header = next(line for line in out.splitlines() if line.startswith("| statistic |"))
+    assert "itop_v2/xtion (3) |" in header and "itop_v2/kinect_v1 (1) |" in header
+    assert header.index("itop_v2/xtion") < header.index("itop_v2/kinect_v1")
+    chest = next(line for line in out.splitlines() if "at the chest" in line)
+    assert "| 0.550 m | 0.450 m |" in chest

@@ -7,13 +7,16 @@ its README for where the frames come from), this prints:
 
 1. the statistics of :mod:`rposelib.synth.realism` per real frame (ITOP and
    Panoptic frames one by one, the UTD-MHAD subset as one mean);
-2. real sensor groups against the synthetic presets of the same sensor
-   (``itop*`` against the Asus Xtion of ITOP, ``panoptic*`` against the Kinect
-   v2 of CMU Panoptic; UTD-MHAD's Kinect v1 stands beside them), each
-   synthetic value marked ``ok`` when it is within the issue's target of the
-   real value and ``off`` when not: within a factor of 1.5, or within 2
-   percentage points where the real share is below 3%; person widths within
-   10%;
+2. real sensor groups against the synthetic frames of the same sensor. A
+   preset that draws several devices per frame (``itop_v2``: Xtion and Kinect
+   v1) gives one column per device, from the ``device`` of each frame's meta,
+   so that its Xtion frames stand against ITOP's Xtion and its Kinect v1
+   frames against UTD-MHAD's Kinect v1; a preset without per-frame devices
+   (the first world) counts as the sensor of its image size (``itop``: Xtion,
+   ``panoptic``: Kinect v2). Each synthetic value is marked ``ok`` when it is
+   within the issue's target of the real value and ``off`` when not: within a
+   factor of 1.5, or within 2 percentage points where the real share is below
+   3%; person widths within 10%;
 3. the shipped 2D CNN's mean per-joint peak confidence (the score of each
    joint of the people it finds, 0 for a joint it misses, mean over people)
    on the real frames and on the synthetic frames.
@@ -47,6 +50,7 @@ import numpy as np
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.errors import ConfigError
 from rposelib.experiments.real import KNOWN_PEOPLE
+from rposelib.frames import Frame
 from rposelib.pose2d.detector import Detector
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
 from rposelib.synth import PRESETS, get_preset, make_frame
@@ -65,8 +69,9 @@ DEFAULT_REAL = reference_dir()
 #: Seed of the synthetic streams measured.
 SEED = 0
 #: Frames per synthetic preset, by image size (default run, --quick); only frontal people
-#: count for widths, so the default run measures 120 ITOP-like frames to have enough of them.
-FRAMES = {"xtion": (120, 8), "kinect_v2": (40, 4)}
+#: count for widths, and a preset's frames are split by device (a quarter of ``itop_v2``'s
+#: are Kinect v1), so the default run measures 160 ITOP-like frames to have enough of them.
+FRAMES = {"xtion": (160, 8), "kinect_v2": (40, 4)}
 #: UTD-MHAD frames (default run, --quick).
 UTD_FRAMES = (40, 12)
 #: A detection seeds a silhouette only with at least this many detected joints (the CNN's
@@ -186,12 +191,36 @@ def measure_reference(
     return rows, kps_all
 
 
+def sensor_of_frame(frame: Frame) -> str:
+    """The real sensor group of one synthetic frame: its meta's ``device``, else its image size.
+
+    Raises:
+        ConfigError: the device names no real sensor group, or the image size matches none.
+    """
+    device = frame.meta.get("device")
+    if device is None:
+        return sensor_of(frame.camera)
+    if device not in SENSOR_LABEL:
+        raise ConfigError(
+            f"frame meta 'device' is {device!r}, which matches no real sensor group; "
+            f"expected one of {sorted(SENSOR_LABEL)}"
+        )
+    return str(device)
+
+
 def measure_preset(
     preset: str, n: int, detector: Detector, seed: int = SEED
-) -> tuple[list[dict[str, float]], list[np.ndarray]]:
-    """Statistics (ground-truth seeds) and CNN detections of ``n`` frames of a preset."""
+) -> tuple[list[dict[str, float]], list[np.ndarray], list[str]]:
+    """Statistics (ground-truth seeds), CNN detections and sensor group of ``n`` frames.
+
+    Returns:
+        rows: one :func:`frame_statistics` dict per frame.
+        keypoints: the CNN's (P, 15, 3) detections per frame.
+        sensors: the real sensor group of each frame (:func:`sensor_of_frame`).
+    """
     rows: list[dict[str, float]] = []
     frames = []
+    sensors: list[str] = []
     for i in range(n):
         f = make_frame(preset, seed, i)
         removed = f.meta.get("background_removed")
@@ -205,8 +234,9 @@ def measure_preset(
             )
         )
         frames.append(f)
+        sensors.append(sensor_of_frame(f))
     kps = detector.detect_frames(frames)
-    return rows, kps
+    return rows, kps, sensors
 
 
 # -- tables ----------------------------------------------------------------------------
@@ -298,30 +328,34 @@ def run(
         if idx:
             group_stats[s] = summarise([ref_rows[i] for i in idx])
             group_conf[s] = _confidence([ref_kps[i] for i in idx])
+    # one synthetic column per (preset, sensor group of its frames)
     preset_stats: dict[str, dict[str, float]] = {}
     preset_conf: dict[str, dict[str, float]] = {}
-    preset_sensor: dict[str, str] = {}
+    preset_label: dict[str, tuple[str, str]] = {}  # column key -> (label, sensor)
     failed: dict[str, str] = {}
     for name in PRESETS:
         try:
-            sensor = sensor_of(get_preset(name).camera)
-            n = frames if frames is not None else FRAMES[sensor][q]
-            rows, kps = measure_preset(name, n, det)
+            n = frames if frames is not None else FRAMES[sensor_of(get_preset(name).camera)][q]
+            rows, kps, sensors = measure_preset(name, n, det)
         except Exception as exc:  # noqa: BLE001 (one broken preset must not hide the others)
             failed[name] = f"{type(exc).__name__}: {exc}"
             continue
-        preset_sensor[name] = sensor
-        preset_stats[name] = summarise(rows)
-        preset_conf[name] = _confidence(kps)
+        groups = sorted(set(sensors), key=list(SENSOR_LABEL).index)
+        for s in groups:
+            idx = [i for i, g in enumerate(sensors) if g == s]
+            key = name if len(groups) == 1 else f"{name}/{s}"
+            preset_stats[key] = summarise([rows[i] for i in idx])
+            preset_conf[key] = _confidence([kps[i] for i in idx])
+            preset_label[key] = (key, s)
 
     columns: list[tuple[str, str, str | None]] = []  # (label, key into stats, sensor if synthetic)
     for s in SENSOR_LABEL:
         if s in group_stats:
             n_s = counts[s]
             columns.append((f"{SENSOR_LABEL[s]} ({n_s})", f"real:{s}", None))
-        for name, ps in preset_sensor.items():
+        for key, (label, ps) in preset_label.items():
             if ps == s:
-                columns.append((f"{name} ({preset_stats[name]['frames']:.0f})", name, s))
+                columns.append((f"{label} ({preset_stats[key]['frames']:.0f})", key, s))
 
     def stats_of(key: str) -> dict[str, float]:
         return group_stats[key[5:]] if key.startswith("real:") else preset_stats[key]
@@ -348,8 +382,9 @@ def run(
     )
     lines += [
         "",
-        "### Real sensors vs synthetic presets "
-        "(same sensor: itop* vs Xtion, panoptic* vs Kinect v2)",
+        "### Real sensors vs synthetic frames of the same sensor "
+        "(itop* Xtion frames vs ITOP, itop_v2's Kinect v1 frames vs UTD-MHAD, panoptic* vs "
+        "Panoptic)",
         "",
         "Target (issue 15): within a factor of 1.5 of the real sensor's value, or within 2 "
         "percentage points where the real share is below 3%; person widths within 10%. "

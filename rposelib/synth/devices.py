@@ -742,11 +742,17 @@ XTION_ITOP = StructuredLight(
     # flying pixels at > 0.3 m jumps: 12.7-15.4% on the real ITOP frames
     # (rposelib.synth.realism); 0.08 gave 8% on itop_v2 frames, 0.35 gives ~13%
     edge_mix_prob=0.35,
+    # dot-signal floor: the real ITOP people have almost no holes (0.00-0.01% of their
+    # pixels) and 1.7-4.3% zeros in the band around them; the Kinect v1's floor
+    # (0.004-0.008, which gives UTD-MHAD's 1% holes) left 0.95% holes and a 5.1% band
+    # on itop_v2's Xtion frames, mostly dropouts on dark clothes; 0.002-0.005 leaves
+    # 0.34% and 2.2% (160 frames of seed 0, rposelib.benchmarks.realism)
+    signal_floor=0.0035,
     jitter=(
         ("sigma_disp_corr", 0.06, 0.10),
         ("sigma_disp_white", 0.02, 0.04),
         ("bleed_px", 1.6, 2.0),
-        ("signal_floor", 0.004, 0.008),
+        ("signal_floor", 0.002, 0.005),
     ),
 )
 #: Kinect v1 of UTD-MHAD (320x240). Kinect for Windows SDK default range 0.8-4.0 m
