@@ -97,9 +97,11 @@ def test_training_and_generate_arguments_parse_to_checked_values(tmp_path):
                       "--canvas", "64x80"])  # fmt: skip
     assert a.out == tmp_path / "new" / "m.pt" and a.canvas == (64, 80) and a.lr == 1e-4
     assert a.data == ["itop_train#frames=2"] and a.synth == "itop:2,panoptic:1"
-    assert a.device == "cpu" and a.threads == 2 and a.cache is None
+    assert a.device == "cpu" and a.threads == 2 and a.cache is None and a.workers == 1
     # realistic presets labelled in another joint definition (the stage-10 MPM's mix)
     mix, model = "itop_v2:3,panoptic_v2@itop:2", str(tmp_path / "m.pt")
+    w = p.parse_args(["train2d", "--synth", "itop:2", "--out", model, "--workers", "0"])
+    assert w.workers == 0  # one per CPU core
     assert p.parse_args(["train2d", "--synth", mix, "--out", model]).synth == mix
     t = p.parse_args(["train3d", "--variant", "rpose", "all", "--n-train", "10"])
     assert Path(t.out) == Path(DEFAULT_OUT) and t.variant == ["rpose", "all"] and t.n_train == 10
@@ -112,7 +114,8 @@ def test_training_and_generate_arguments_parse_to_checked_values(tmp_path):
                 ["train3d", "--n-train", "0"],
                 ["train2d", "--synth", "itop:2", "--out", str(tmp_path)],
                 ["train2d", "--synth", "itop@panoptic:2", "--out", model],
-                ["train2d", "--synth", "itop_v2@nope:2", "--out", model]):  # fmt: skip
+                ["train2d", "--synth", "itop_v2@nope:2", "--out", model],
+                ["train2d", "--synth", "itop:2", "--out", model, "--workers", "-1"]):  # fmt: skip
         with pytest.raises(SystemExit) as e:
             p.parse_args(bad)
         assert e.value.code == 2

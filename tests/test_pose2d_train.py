@@ -11,7 +11,7 @@ from rposelib.checkpoints import load_checkpoint, save_checkpoint
 from rposelib.cli import main
 from rposelib.errors import CheckpointError, ConfigError
 from rposelib.experiments.detectors import publish_detector
-from rposelib.experiments.synthetic import parse_synth_spec
+from rposelib.experiments.synthetic import parse_synth_spec, synth_frames
 from rposelib.pose2d.detector import Detector
 from rposelib.pose2d.train import (
     TrainConfig,
@@ -96,6 +96,23 @@ def test_fine_tune_from_init(samples, tmp_path):
         progress=False, log=None,
     )  # fmt: skip
     assert model.arch == "mpm"  # the init checkpoint's architecture wins
+
+
+def test_synth_samples_are_the_same_from_several_processes():
+    from rposelib.experiments.detectors import synth_samples
+
+    spec = "itop:3,itop_v2:2"
+    one = synth_samples(spec, 1000, 0.5, "self", progress=False)
+    two = synth_samples(spec, 1000, 0.5, "self", progress=False, workers=2)
+    assert [s.source for s in one] == ["itop"] * 3 + ["itop_v2"] * 2
+    assert len(two) == len(one)
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_array_equal(a.joints, b.joints)
+        np.testing.assert_array_equal(a.labelled, b.labelled)
+        assert a.source == b.source
+    with pytest.raises(ConfigError, match="workers"):
+        list(synth_frames("itop", 1, 0, progress=False, workers=0))
 
 
 def test_synth_spec_parsing():

@@ -16,6 +16,7 @@ The work is :func:`rposelib.experiments.detectors.train_detector`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Any
 
@@ -93,6 +94,7 @@ def _cmd(args: argparse.Namespace) -> int:
         device=args.device,
         progress=not args.no_progress,
         command="rpose " + " ".join(sys.argv[1:]) if sys.argv else "",
+        workers=args.workers or os.cpu_count() or 1,
     )
     return 0
 
@@ -185,6 +187,13 @@ def register(subparsers: Any) -> None:
         type=output_file,
         default=None,
         help="npz of the prepared --synth frames (made if missing)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int_in(0, 1024),
+        default=1,
+        help="processes rendering the --synth frames (default 1; 0 = one per CPU core); the "
+        "frames are the same whatever the number (under torchrun each rank renders its share)",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd)

@@ -53,13 +53,20 @@ __all__ = ["synth_samples", "train_detector", "publish_detector", "PRECISIONS"]
 
 
 def synth_samples(
-    spec: str, seed: int, input_scale: float, label: str, progress: bool = True
+    spec: str,
+    seed: int,
+    input_scale: float,
+    label: str,
+    progress: bool = True,
+    workers: int = 1,
 ) -> list[Sample]:
     """Training samples of the synthetic frames of ``spec`` (e.g. ``"itop:2000,panoptic:1000"``).
 
     Preset ``k`` of the spec draws its frames with seed ``seed + 7919 k``. Under
     ``torchrun`` every rank renders a contiguous ``1 / W`` of each preset's frames
     and the ranks exchange them: every rank returns the same list, in this order.
+    Outside ``torchrun``, ``workers`` processes render the frames (the same samples
+    as one process: :func:`rposelib.experiments.synthetic.synth_frames`).
     """
     where = distributed.info()
     if not where.active:
@@ -67,7 +74,7 @@ def synth_samples(
         for k, (preset, n) in enumerate(parse_synth_spec(spec)):
             out.extend(
                 prepare_samples(
-                    synth_frames(preset, n, seed + 7919 * k, progress=progress),
+                    synth_frames(preset, n, seed + 7919 * k, progress=progress, workers=workers),
                     input_scale,
                     label,
                 )
@@ -97,6 +104,7 @@ def train_detector(
     device: str = "cpu",
     progress: bool = True,
     command: str = "",
+    workers: int = 1,
 ) -> tuple[Any, dict[str, Any]]:
     """Train a 2D pose CNN and write its checkpoint to ``out`` (every epoch).
 
@@ -114,6 +122,7 @@ def train_detector(
         device: torch device.
         progress: tqdm bars.
         command: the command line, recorded in the checkpoint.
+        workers: processes that render the ``synth`` frames (the same frames as one).
 
     Returns:
         ``(model, history)`` of :func:`rposelib.pose2d.train.train`.
@@ -130,7 +139,9 @@ def train_detector(
             if cache and Path(cache).is_file():
                 samples.extend(load_samples(cache))
             else:
-                syn = synth_samples(synth, 1000 + cfg.seed, cfg.input_scale, cfg.label, progress)
+                syn = synth_samples(
+                    synth, 1000 + cfg.seed, cfg.input_scale, cfg.label, progress, workers
+                )
                 if cache and distributed.info().is_main:
                     save_samples(cache, syn)
                 samples.extend(syn)

@@ -44,6 +44,7 @@ from rposelib.pose3d.prior import LimbPrior, shipped_prior
 from rposelib.pose3d.regressor import VARIANTS
 from rposelib.pose3d.train import PairData
 from rposelib.synth import generate, iter_frames
+from rposelib.synth.generate import parallel_frames
 
 
 def parse_synth_spec(spec: str) -> list[tuple[str, int]]:
@@ -68,14 +69,23 @@ def parse_synth_spec(spec: str) -> list[tuple[str, int]]:
     return items
 
 
-def synth_frames(preset: str, n_frames: int, seed: int, progress: bool = True) -> Iterable[Frame]:
+def synth_frames(
+    preset: str, n_frames: int, seed: int, progress: bool = True, workers: int = 1
+) -> Iterable[Frame]:
     """Stream ``n_frames`` synthetic frames of ``preset`` (frame ``i`` depends on ``(seed, i)``).
 
     A generator over :func:`rposelib.synth.iter_frames`, so a large training
-    set never sits in memory as full frames.
+    set never sits in memory as full frames. With ``workers > 1`` the frames
+    are rendered by that many processes (:func:`rposelib.synth.generate.parallel_frames`):
+    the same frames in the same order, only sooner on a CPU with as many cores.
     """
-
-    it = iter_frames(preset, n_frames, seed)
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    it = (
+        parallel_frames(preset, n_frames, seed, workers)
+        if workers > 1
+        else (iter_frames(preset, n_frames, seed))
+    )
     yield from tqdm(it, total=n_frames, desc=f"synth {preset}", disable=not progress, leave=False)
 
 
