@@ -98,6 +98,15 @@ def test_fine_tune_from_init(samples, tmp_path):
     assert model.arch == "mpm"  # the init checkpoint's architecture wins
 
 
+def _assert_same_samples(one, two) -> None:
+    assert len(two) == len(one)
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_array_equal(a.joints, b.joints)
+        np.testing.assert_array_equal(a.labelled, b.labelled)
+        assert a.source == b.source
+
+
 def test_synth_samples_are_the_same_from_several_processes():
     from rposelib.experiments.detectors import synth_samples
 
@@ -105,12 +114,7 @@ def test_synth_samples_are_the_same_from_several_processes():
     one = synth_samples(spec, 1000, 0.5, "self", progress=False)
     two = synth_samples(spec, 1000, 0.5, "self", progress=False, workers=2)
     assert [s.source for s in one] == ["itop"] * 3 + ["itop_v2"] * 2
-    assert len(two) == len(one)
-    for a, b in zip(one, two, strict=True):
-        np.testing.assert_array_equal(a.depth, b.depth)
-        np.testing.assert_array_equal(a.joints, b.joints)
-        np.testing.assert_array_equal(a.labelled, b.labelled)
-        assert a.source == b.source
+    _assert_same_samples(one, two)
     with pytest.raises(ConfigError, match="workers"):
         list(synth_frames("itop", 1, 0, progress=False, workers=0))
 
@@ -138,13 +142,7 @@ def test_cli_train2d(tmp_path, capsys):
 
 def test_sample_cache_round_trip(samples, tmp_path):
     path = save_samples(tmp_path / "s.npz", samples)
-    back = load_samples(path)
-    assert len(back) == len(samples)
-    for a, b in zip(samples, back, strict=True):
-        np.testing.assert_array_equal(a.depth, b.depth)
-        np.testing.assert_array_equal(a.joints, b.joints)
-        np.testing.assert_array_equal(a.labelled, b.labelled)
-        assert a.source == b.source
+    _assert_same_samples(samples, load_samples(path))
 
 
 def test_weighted_loss():

@@ -57,6 +57,7 @@ __all__ = [
     "frame_spec",
     "synth_spec",
     "add_data_arguments",
+    "add_workers_argument",
 ]
 
 #: Largest integer a count argument takes (frames, epochs, ...): a typo, not a plan.
@@ -297,6 +298,20 @@ def output_file(text: str) -> Path:
 
 
 # -- shared argument groups ------------------------------------------------------------------
+def add_workers_argument(p: argparse.ArgumentParser, made: str) -> None:
+    """``--workers N`` (0 = one per CPU core): processes rendering synthetic frames.
+
+    ``made`` says what comes out the same whatever the number (e.g. "the shards").
+    """
+    p.add_argument(
+        "--workers",
+        type=int_in(0, 1024),
+        default=1,
+        help=f"processes rendering frames (default 1; 0 = one per CPU core); {made} "
+        "the same whatever the number",
+    )
+
+
 def add_data_arguments(p: argparse.ArgumentParser) -> None:
     """Options of the 2D source, preset, seed and pair cache (train3d and evaluate), validated."""
     p.add_argument(

@@ -35,7 +35,7 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
-from rposelib.cli.args import float_in, int_in, output_dir, positive_int
+from rposelib.cli.args import add_workers_argument, float_in, int_in, output_dir, positive_int
 from rposelib.cli.args import seed as seed_arg
 from rposelib.datasets.shards import (
     TINY_DATASETS,
@@ -100,13 +100,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--shard-size", type=positive_int, default=100, help="frames per shard (default 100)"
     )
-    p.add_argument(
-        "--workers",
-        type=int_in(0, 1024),
-        default=1,
-        help="processes rendering frames (default 1; 0 = one per CPU core); the shards "
-        "are the same whatever the number",
-    )
+    add_workers_argument(p, "the shards are")
     p.add_argument(
         "--compression",
         type=int_in(0, 9),

@@ -21,6 +21,7 @@ import sys
 from typing import Any
 
 from rposelib.cli.args import (
+    add_workers_argument,
     device,
     existing_file,
     float_in,
@@ -188,12 +189,7 @@ def register(subparsers: Any) -> None:
         default=None,
         help="npz of the prepared --synth frames (made if missing)",
     )
-    p.add_argument(
-        "--workers",
-        type=int_in(0, 1024),
-        default=1,
-        help="processes rendering the --synth frames (default 1; 0 = one per CPU core); the "
-        "frames are the same whatever the number (under torchrun each rank renders its share)",
-    )
+    # under torchrun each rank renders its own share of the --synth frames instead
+    add_workers_argument(p, "the --synth frames are")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd)
