@@ -43,6 +43,7 @@ piece's yaw about the vertical through its centre.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -319,9 +320,7 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
             else:
                 c = np.array([u(left + foot, right - foot), 0.0, -u(1.0, min(back, 4.0) - foot)])
                 yaw = u(-180.0, 180.0)
-            if all(np.hypot(*(c - q)[[0, 2]]) > foot + r for q, r in taken) and not (
-                _in_corridor(c, foot, person, C)
-            ):
+            if _clear(c, foot, taken) and not _in_corridor(c, foot, person, C):
                 pieces.add(kind, parts, c, yaw, refl)
                 taken.append((c, foot))
                 break
@@ -357,13 +356,22 @@ def _sample_itop(preset: ScenePreset, rng: np.random.Generator) -> Room:
     )
 
 
+def _clear(c: np.ndarray, foot: float, taken: list[tuple[np.ndarray, float]]) -> bool:
+    """Whether a piece of footprint radius ``foot`` at ``c`` keeps clear of every taken
+    ``(centre, radius)`` on the floor plane (x, z). Scalar arithmetic: it runs for every try
+    of every piece, where small-array numpy calls cost more than the sums."""
+    cx, cz = float(c[0]), float(c[2])
+    return all(np.hypot(cx - float(q[0]), cz - float(q[2])) > foot + r for q, r in taken)
+
+
 def _in_corridor(c: np.ndarray, foot: float, person: np.ndarray, cam: np.ndarray) -> bool:
     """Whether a piece at ``c`` would stand between the camera and the person (floor plane)."""
-    a, b = cam[[0, 2]], person[[0, 2]]
-    ab = b - a
-    t = float(np.clip(np.dot(c[[0, 2]] - a, ab) / np.dot(ab, ab), 0.0, 1.0))
-    gap = np.linalg.norm(c[[0, 2]] - (a + t * ab))
-    return bool(t < 1.0 and gap < foot + 0.35)
+    ax, az = float(cam[0]), float(cam[2])
+    abx, abz = float(person[0]) - ax, float(person[2]) - az
+    cx, cz = float(c[0]) - ax, float(c[2]) - az
+    t = min(max((cx * abx + cz * abz) / (abx * abx + abz * abz), 0.0), 1.0)
+    gap = math.hypot(cx - t * abx, cz - t * abz)
+    return t < 1.0 and gap < foot + 0.35
 
 
 def _device(preset: ScenePreset, rng: np.random.Generator) -> str:
@@ -403,7 +411,7 @@ def _sample_panoptic(preset: ScenePreset, rng: np.random.Generator) -> Room:
                 c = centre + np.array([r * np.cos(a), -centre_h, r * np.sin(a)])
                 if np.hypot(c[0], c[2]) < 1.0:
                     continue
-                if all(np.hypot(*(c - q)[[0, 2]]) > foot + rr for q, rr in taken):
+                if _clear(c, foot, taken):
                     pieces.add(kind, parts, c, u(-180.0, 180.0), refl)
                     taken.append((c, foot))
                     break
