@@ -331,7 +331,7 @@ def run(
     # one synthetic column per (preset, sensor group of its frames)
     preset_stats: dict[str, dict[str, float]] = {}
     preset_conf: dict[str, dict[str, float]] = {}
-    preset_label: dict[str, tuple[str, str]] = {}  # column key -> (label, sensor)
+    preset_sensor: dict[str, str] = {}  # column key (its label) -> sensor group
     failed: dict[str, str] = {}
     for name in PRESETS:
         try:
@@ -346,16 +346,16 @@ def run(
             key = name if len(groups) == 1 else f"{name}/{s}"
             preset_stats[key] = summarise([rows[i] for i in idx])
             preset_conf[key] = _confidence([kps[i] for i in idx])
-            preset_label[key] = (key, s)
+            preset_sensor[key] = s
 
     columns: list[tuple[str, str, str | None]] = []  # (label, key into stats, sensor if synthetic)
     for s in SENSOR_LABEL:
         if s in group_stats:
             n_s = counts[s]
             columns.append((f"{SENSOR_LABEL[s]} ({n_s})", f"real:{s}", None))
-        for key, (label, ps) in preset_label.items():
+        for key, ps in preset_sensor.items():
             if ps == s:
-                columns.append((f"{label} ({preset_stats[key]['frames']:.0f})", key, s))
+                columns.append((f"{key} ({preset_stats[key]['frames']:.0f})", key, s))
 
     def stats_of(key: str) -> dict[str, float]:
         return group_stats[key[5:]] if key.startswith("real:") else preset_stats[key]

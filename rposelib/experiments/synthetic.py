@@ -43,7 +43,7 @@ from rposelib.pose3d.pairs import (
 from rposelib.pose3d.prior import LimbPrior, shipped_prior
 from rposelib.pose3d.regressor import VARIANTS
 from rposelib.pose3d.train import PairData
-from rposelib.synth import generate, iter_frames
+from rposelib.synth import generate
 from rposelib.synth.generate import parallel_frames
 
 
@@ -81,11 +81,7 @@ def synth_frames(
     """
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
-    it = (
-        parallel_frames(preset, n_frames, seed, workers)
-        if workers > 1
-        else (iter_frames(preset, n_frames, seed))
-    )
+    it = parallel_frames(preset, n_frames, seed, workers)  # one worker: in this process
     yield from tqdm(it, total=n_frames, desc=f"synth {preset}", disable=not progress, leave=False)
 
 

@@ -79,7 +79,6 @@ __all__ = [
     "save_regressor",
     "load_regressor",
     "quantize_rows",
-    "is_linear_weight",
     "dequantize_rows",
     "load_variants",
     "SHIPPED_DIR",
@@ -666,11 +665,6 @@ def save_regressor(
         extra=extra,
         kind="regressor",
     )
-
-
-def is_linear_weight(key: str, t: torch.Tensor) -> bool:
-    """A 2-D float Linear weight of a state dict (not the (J, 3) standardisation buffers)."""
-    return t.is_floating_point() and t.ndim == 2 and not key.endswith(("mean", "std"))
 
 
 def load_regressor(

@@ -68,7 +68,6 @@ from rposelib.pose3d.regressor import (
     RegressorConfig,
     Standardizer,
     fit_standardizer,
-    is_linear_weight,
     load_regressor,
     save_regressor,
 )
@@ -496,7 +495,7 @@ def strip_training_state(
     if int8 or half:
         precision = "int8" if int8 else "float16"
         where = f"{src} [state_dict]"
-        sd = store_weights(sd, precision, where, select=is_linear_weight, bits=ship_bits)
+        sd = store_weights(sd, precision, where, bits=ship_bits)  # the Linear weights
     extra = storage_flags(extra, sd)  # what the file holds, whatever the source held
     return save_checkpoint(
         dst,
