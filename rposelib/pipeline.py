@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR, torch_device

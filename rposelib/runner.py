@@ -40,7 +40,7 @@ from typing import Any
 
 import cv2
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.datasets.sources import DepthSource
 from rposelib.errors import ConfigError

@@ -33,7 +33,7 @@ import sys
 import time
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.cli.args import add_workers_argument, float_in, int_in, output_dir, positive_int
 from rposelib.cli.args import seed as seed_arg

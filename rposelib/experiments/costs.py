@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.config import inference_threads
 from rposelib.pipeline import STAGES, Pipeline

@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib import distributed
 from rposelib.checkpoints import dequantize_rows, load_checkpoint, save_checkpoint

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame

@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.config import DATA_DIR
 from rposelib.errors import (

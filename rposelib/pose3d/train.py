@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch.nn import functional as F
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib import distributed
 from rposelib.checkpoints import load_checkpoint, save_checkpoint, storage_flags, store_weights

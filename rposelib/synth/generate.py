@@ -36,7 +36,7 @@ from typing import Any
 
 import cv2
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib import skeleton as sk
 from rposelib.errors import ValueRangeError

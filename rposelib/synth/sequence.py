@@ -89,7 +89,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib import skeleton as sk
 from rposelib.errors import ConfigError, ValueRangeError

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import plotly.graph_objects as go
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from rposelib.camera import Camera
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
