@@ -2,7 +2,8 @@
 
 :func:`execute_notebooks` runs them with outputs (``rpose notebooks``, and the
 last step of ``rpose reproduce``), in default mode or under the smoke switch,
-and writes a static HTML copy of each beside it. :func:`figures_in_html` checks
+and writes a static HTML copy of each beside it, with an ``index.html`` that opens
+offline (:mod:`rposelib.experiments.book`). :func:`figures_in_html` checks
 that every figure a notebook produced is one the HTML copy can show: a figure
 output (a matplotlib PNG, a plotly figure) needs a representation that
 nbconvert renders (``text/html``, an image), not only a MIME type that needs a
@@ -18,10 +19,10 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
-from nbconvert import HTMLExporter
 
 from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV
 from rposelib.errors import ConfigError
+from rposelib.experiments.book import copy_mathjax, notebook_html, record_runs, write_index
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
 
@@ -49,6 +50,7 @@ def execute_notebooks(
     smoke: bool = False,
     only: list[str] | None = None,
     timeout: int | None = None,
+    notebook_dir: Path = NOTEBOOK_DIR,
 ) -> list[tuple[str, float, str]]:
     """Execute the notebooks into ``out_dir``.
 
@@ -62,6 +64,11 @@ def execute_notebooks(
         only: name prefixes (e.g. ``["00", "03"]``) to run; default all.
         timeout: per-cell timeout, seconds (default 300 under the smoke switch,
             where every cell takes seconds, else 1800).
+        notebook_dir: the folder of notebooks to run (default ``notebooks/``).
+
+    The book's ``index.html`` in ``out_dir`` (see :func:`rposelib.experiments.book.write_index`)
+    lists every notebook with its run time and links the report
+    ``out_dir/../report/report.md`` when it exists.
 
     Returns:
         ``(name, seconds, status)`` per notebook; status is ``"ok"``, ``"ok (second
@@ -70,12 +77,14 @@ def execute_notebooks(
     """
     if timeout is None:
         timeout = 300 if smoke else 1800
-    paths = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+    paths = sorted(Path(notebook_dir).glob("*.ipynb"))
     if only:
         paths = [p for p in paths if any(p.name.startswith(o) for o in only)]
         if not paths:
-            raise ConfigError(f"no notebook in {NOTEBOOK_DIR} starts with any of {only}")
+            raise ConfigError(f"no notebook in {notebook_dir} starts with any of {only}")
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    copy_mathjax(out_dir)
     saved = os.environ.get(SMOKE_ENV)
     os.environ[SMOKE_ENV] = "1" if smoke else "0"
     os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
@@ -91,7 +100,7 @@ def execute_notebooks(
                     nb,
                     timeout=timeout,
                     kernel_name="python3",
-                    resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
+                    resources={"metadata": {"path": str(path.parent)}},
                 )
                 try:
                     client.execute()
@@ -107,13 +116,16 @@ def execute_notebooks(
                     break
             dt = time.perf_counter() - t0
             nbformat.write(nb, out_dir / path.name)
-            body, _ = HTMLExporter().from_notebook_node(nb)
-            (out_dir / path.name).with_suffix(".html").write_text(body, encoding="utf-8")
+            (out_dir / path.name).with_suffix(".html").write_text(
+                notebook_html(nb), encoding="utf-8"
+            )
             figures, shown = figures_in_html(nb)
             if shown < figures:
                 status = f"only {shown} of {figures} figures show in the HTML copy ({status})"
             print(f"  {path.name:<45s} {dt:7.1f} s  {status}  [{figures} figures]", flush=True)
             results.append((path.name, dt, status))
+            record_runs(out_dir, results[-1:], "smoke" if smoke else "default")
+            write_index(out_dir, notebook_dir, out_dir.parent / "report" / "report.md")
     finally:
         if saved is None:
             os.environ.pop(SMOKE_ENV, None)

@@ -47,6 +47,7 @@ from rposelib.datasets.itop import ITOPDataset
 from rposelib.datasets.panoptic import PanopticKinectSequence
 from rposelib.datasets.shards import load_tiny
 from rposelib.errors import ConfigError
+from rposelib.experiments.book import write_index
 from rposelib.experiments.costs import (
     CNN_SIZES,
     PAPER_TABLE1,
@@ -55,7 +56,7 @@ from rposelib.experiments.costs import (
     format_cost_table,
 )
 from rposelib.experiments.detectors import train_detector
-from rposelib.experiments.notebooks import execute_notebooks
+from rposelib.experiments.notebooks import NOTEBOOK_DIR, execute_notebooks
 from rposelib.experiments.real import real_frames_section
 from rposelib.experiments.regressors import lift_options_of
 from rposelib.experiments.synthetic import SPLIT_SEEDS, Experiment, prepare_synth_experiment
@@ -514,6 +515,8 @@ def run_study(args: StudyOptions) -> int:
     results["config"] = {k: v for k, v in vars(args).items() if k != "func"}
     (report_dir / "report.md").write_text("\n".join(md))
     (report_dir / "results.json").write_text(json.dumps(results, indent=2, default=_json))
+    if not args.no_notebooks:  # the book's index links the report now that it exists
+        write_index(out / "notebooks", NOTEBOOK_DIR, report_dir / "report.md")
     print(f"report written to {report_dir / 'report.md'} ({timings['total'] / 60:.1f} min)")
     return status
 

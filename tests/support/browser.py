@@ -183,3 +183,29 @@ def screenshot_stats(path: str | Path) -> dict[str, float]:
         "non_white": float(np.mean(np.any(flat < 240, axis=1))),
         "colours": float(len(np.unique(codes))),
     }
+
+
+def dump_dom(
+    url: str, chromium: str | None = None, virtual_time_ms: int = 5000, timeout_s: float = 120.0
+) -> str:
+    """The DOM of ``url`` (a ``file://`` address) after ``virtual_time_ms`` of virtual time,
+    as headless Chromium serialises it (scripts have run: MathJax's output is in it)."""
+    chromium = chromium or find_chromium()
+    if chromium is None:
+        raise RposeError("no chromium binary found; run scripts/install_chromium.sh")
+    with tempfile.TemporaryDirectory(prefix="rpose-chromium-") as profile:
+        cmd = [
+            chromium,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--virtual-time-budget={int(virtual_time_ms)}",
+            "--dump-dom",
+            url,
+        ]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired as e:
+            raise RposeError(f"chromium did not finish within {timeout_s} s: {url}") from e
+    if proc.returncode != 0:
+        raise RposeError(f"chromium failed on {url}: {proc.stderr[-1000:]}")
+    return proc.stdout
