@@ -48,10 +48,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
-from rposelib.config import is_smoke
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError
 from rposelib.frames import Frame
 from rposelib.pose3d.pairs import KeypointSource, LiftedSet, NoisyGroundTruth2D, build_lifted_set
@@ -62,6 +60,7 @@ from rposelib.pose3d.train import (
     PairData,
     TrainConfig,
     matched_errors,
+    predict_lifted_set,
     train_regressor,
     variant_tables,
     with_overrides,
@@ -375,8 +374,10 @@ def regime_study(
 ) -> RegimeResult:
     """Train R-Pose, R-Pose⁻ and C-Reg on people in one band; test inside and outside it.
 
-    See the module docstring for the design. Under the smoke switch the sizes shrink
-    (train sizes capped at 40 frames, 30 test frames, width <= 64, steps <= 60).
+    See the module docstring for the design. The sizes are the caller's (a notebook picks
+    them with :func:`rposelib.config.pick`). Cost on one CPU core: rendering about 40 ms per
+    ITOP-like and 190 ms per Panoptic-like frame (frames without anyone in a wanted band are
+    not rendered), then ``len(train_sizes) * len(variants)`` short trainings.
 
     Args:
         preset: ``"itop"`` (one person) or ``"panoptic"`` (2-5 people).
@@ -404,9 +405,6 @@ def regime_study(
     sizes = sorted({int(n) for n in train_sizes})
     if not sizes or sizes[0] < 2:
         raise ValueRangeError(f"train_sizes must be integers >= 2, got {list(train_sizes)}")
-    if is_smoke():
-        sizes = sorted({min(n, 40) for n in sizes})
-        n_test, width, steps = min(n_test, 30), min(width, 64), min(steps, 60)
     if bands is None:
         if preset not in BANDS:
             raise ConfigError(f"no default bands for preset {preset!r}; pass bands=")
@@ -469,12 +467,7 @@ def regime_study(
             for label, t in tables.items():
                 key = next((v for v in models[n] if VARIANT_LABELS[v] == label), None)
                 ls = sets[VARIANTS[key]["lifting"]] if key else sets["prior"]
-                poses = None
-                if key is not None:
-                    with torch.no_grad():
-                        poses = models[n][key].predict(
-                            ls.lifted, ls.conf if models[n][key].config.channels == 4 else None
-                        )
+                poses = None if key is None else predict_lifted_set(models[n][key], ls)
                 result.rows.append(
                     {
                         "regime": regime,
