@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from pathlib import Path
 from urllib.parse import urljoin
 
@@ -21,14 +22,14 @@ _HREF = re.compile(r'<a\b[^>]*\bhref="([^"#]+)"')
 _REMOTE = re.compile(r'<(?:script|link)\b[^>]*\b(?:src|href)="(https?://[^"]+)"')
 
 
-def _notebook(path: Path, title: str) -> None:
+def _notebook(path: Path, title: str, code: str = "print(6 * 7)") -> None:
     nb = nbformat.v4.new_notebook()
     nb.cells = [
         nbformat.v4.new_markdown_cell(
             f"# {title}\n\n**What you will learn**\n\n* the pinhole model, $u = f x / z + c$;\n"
             "* a second idea\n  on two lines.\n\n**Paper:** none."
         ),
-        nbformat.v4.new_code_cell("print(6 * 7)"),
+        nbformat.v4.new_code_cell(code),
     ]
     nbformat.write(nb, path)
 
@@ -39,7 +40,8 @@ def book(tmp_path_factory) -> Path:
     nbs = root / "nbs"
     nbs.mkdir()
     _notebook(nbs / "00_first.ipynb", "00 · First")
-    _notebook(nbs / "01_second.ipynb", "01 · Second")
+    bar = "from tqdm import tqdm\nfor _ in tqdm(range(5), mininterval=0):\n    pass\nprint(42)"
+    _notebook(nbs / "01_second.ipynb", "01 · Second", bar)
     (root / "report").mkdir()
     (root / "report" / "report.md").write_text("# Report\n\n| a | b |\n|---|---|\n| 1 | 2 |\n")
     res = execute_notebooks(root / "notebooks", smoke=True, notebook_dir=nbs, timeout=120)
@@ -80,6 +82,12 @@ def test_index_lists_every_notebook_with_time_and_the_report(book: Path) -> None
     assert "<td>2</td>" in (book / "report.html").read_text()
 
 
+def test_a_progress_bar_is_kept_as_one_text_line(book: Path) -> None:
+    nb = nbformat.read(book / "01_second.ipynb", as_version=4)
+    bars = [o for o in nb.cells[1].outputs if o.get("name") == "stderr" and "5/5" in o.text]
+    assert len(bars) == 1 and "\r" not in bars[0].text and "0/5" not in bars[0].text, bars
+
+
 def test_pages_need_no_network(book: Path) -> None:
     assert (book / MATHJAX_DIR / "MathJax.js").exists()
     for page in ("index.html", "report.html", "00_first.html", "01_second.html"):
@@ -93,9 +101,11 @@ def test_a_notebook_not_yet_run_is_listed_without_a_link(book: Path, tmp_path) -
     nbs.mkdir()
     _notebook(nbs / "00_first.ipynb", "00 · First")
     _notebook(nbs / "09_later.ipynb", "09 · Later")
-    index = write_index(book, nbs).read_text()
+    copy = shutil.copytree(book, tmp_path / "book", ignore=shutil.ignore_patterns(MATHJAX_DIR))
+    index = write_index(copy, nbs).read_text()
     assert "09 · Later <small>(not executed yet)</small>" in index
     assert "09_later.html" not in index and "report.html" not in index
+    assert '<a href="00_first.html">' in index
 
 
 def test_chromium_follows_every_link_offline(book: Path) -> None:

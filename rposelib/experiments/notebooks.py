@@ -19,6 +19,7 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
+from nbconvert.preprocessors.coalescestreams import CoalesceStreamsPreprocessor
 
 from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV
 from rposelib.errors import ConfigError
@@ -115,6 +116,7 @@ def execute_notebooks(
                     status = _short_error(exc)
                     break
             dt = time.perf_counter() - t0
+            nb, _ = CoalesceStreamsPreprocessor().preprocess(nb, {})  # one text progress bar
             nbformat.write(nb, out_dir / path.name)
             (out_dir / path.name).with_suffix(".html").write_text(
                 notebook_html(nb), encoding="utf-8"
