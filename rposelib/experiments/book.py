@@ -25,11 +25,11 @@ import re
 import shutil
 from pathlib import Path
 
+import jupyter_server_mathjax
 import nbformat
 from nbconvert import HTMLExporter
 from nbconvert.filters.markdown_mistune import markdown2html_mistune
 
-from rposelib.errors import ConfigError
 
 #: Folder (inside the book) that holds the MathJax copy.
 MATHJAX_DIR = "mathjax"
@@ -43,18 +43,7 @@ _REQUIRE_JS = re.compile(r'<script src="https://[^"]*require(?:\.min)?\.js"></sc
 
 def copy_mathjax(book_dir: Path) -> Path:
     """Copy MathJax (the ``jupyter-server-mathjax`` package's static files) into
-    ``book_dir/mathjax`` unless a copy is there already; returns that folder.
-
-    Raises:
-        ConfigError: the package is not installed (it is a dependency of rposelib).
-    """
-    try:
-        import jupyter_server_mathjax
-    except ImportError:
-        raise ConfigError(
-            "the offline notebook HTML needs MathJax from the package jupyter-server-mathjax "
-            "(pip install jupyter-server-mathjax)"
-        ) from None
+    ``book_dir/mathjax`` unless a copy is there already; returns that folder."""
     src = Path(jupyter_server_mathjax.__file__).parent / "static"
     dst = Path(book_dir) / MATHJAX_DIR
     if not (dst / "MathJax.js").exists():
