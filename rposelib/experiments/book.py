@@ -30,7 +30,6 @@ import nbformat
 from nbconvert import HTMLExporter
 from nbconvert.filters.markdown_mistune import markdown2html_mistune
 
-
 #: Folder (inside the book) that holds the MathJax copy.
 MATHJAX_DIR = "mathjax"
 #: MathJax 2's entry point with the configuration nbconvert's template expects.
