@@ -81,6 +81,18 @@ def _alpha(cutoff_hz: np.ndarray | float, dt: float) -> np.ndarray:
 class OneEuroFilter:
     """One-Euro filter over a (J, 3) pose, one state per joint (speed = 3D joint speed).
 
+    Vectorised over the joints. The readable version, one coordinate sample by
+    sample in numpy (``one_euro`` in section 5 of
+    ``notebooks/07_your_own_depth_camera.ipynb``), gives the same numbers for a
+    joint that moves along one axis; the notebook checks it with
+    ``np.testing.assert_allclose``. Per joint and step: the derivative against the
+    last estimate, ``(x - x̂_prev) / dt``; its length, the speed, low-passed at
+    ``d_cutoff_hz``; the cut-off ``min_cutoff_hz + beta * speed``; one low-pass
+    step with that cut-off. Casiez et al. low-pass the signed derivative and take
+    its absolute value afterwards; low-passing the speed lets a 3D joint's motion
+    in any direction open the filter, and lets noise at rest raise the cut-off a
+    little more (the notebook's Exercise 3 measures both forms).
+
     Args:
         params: the filter's :class:`OneEuroParams`.
     """
