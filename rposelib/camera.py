@@ -7,6 +7,11 @@ the height, with ``(0, 0)`` the centre of the top-left pixel.
 Projection ``u = fx * x / z + cx``, ``v = fy * y / z + cy``; lifting is its
 inverse given the depth ``z``: ``x = z * (u - cx) / fx``, ``y = z * (v - cy) / fy``
 (the paper's ``x̄ = Z · K⁻¹ · (u, v, 1)ᵀ``).
+
+Notebook 00 (``notebooks/00_depth_data_tour.ipynb``) writes :meth:`Camera.project`,
+:meth:`Camera.lift` and :meth:`Camera.depth_to_points` out by hand in numpy (the
+formulas above, and a ``meshgrid`` of every pixel for the point cloud) and checks them
+against these methods.
 """
 
 from __future__ import annotations
@@ -210,8 +215,12 @@ class Camera:
             depth: (H, W) float32 metres, 0 = no reading.
 
         Returns:
-            points: (N, 3) float32 metres, camera frame, for the N valid pixels.
+            points: (N, 3) float32 metres, camera frame, for the N valid pixels, in
+                row-major pixel order (row by row, left to right).
             pixels: (N, 2) int64 ``(v, u)`` row/column of each point.
+
+        The same cloud by hand, with a ``meshgrid`` of every pixel, is built in
+        notebook 00 (section "A point cloud by hand") and checked against this method.
         """
         depth = np.asarray(depth)
         if depth.shape != self.shape:

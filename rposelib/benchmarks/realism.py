@@ -251,6 +251,30 @@ def _table(header: list[str], body: list[list[str]]) -> list[str]:
     return lines
 
 
+def statistics_table(columns: dict[str, dict[str, float]], order: Sequence[str]) -> str:
+    """One Markdown table of :data:`ROWS` (full labels) for the columns named in ``order``.
+
+    Values print with their unit (``%``, ``mm``, ``m``); a value that was not
+    measured (nan, e.g. the background statistics of a background-removed frame)
+    prints as ``n/a``.
+
+    Args:
+        columns: column name -> :func:`rposelib.synth.realism.summarise` dict.
+        order: the column names to show, left to right (each a key of ``columns``).
+
+    Returns:
+        The table as Markdown text (one line per statistic, a header line first).
+    """
+    missing = [c for c in order if c not in columns]
+    if missing:
+        raise ConfigError(f"columns {missing} are not measured; expected some of {list(columns)}")
+    body = [
+        [label] + [_fmt(key, columns[c].get(key, math.nan)) for c in order]
+        for key, (label, _) in ROWS.items()
+    ]
+    return "\n".join(_table(["statistic", *order], body))
+
+
 def run(
     quick: bool = False,
     real: str | os.PathLike | None = None,

@@ -390,6 +390,15 @@ def lift(
 ) -> LiftResult:
     """Lift 2D landmarks to 3D with their depth, recovering missing depth.
 
+    This is the optimised path (a compiled kernel when numba is installed, else a
+    vectorised numpy path over people and joints, with ``uint64`` views for the
+    bounds tests). The readable versions of the same steps are the
+    ``lift_by_hand`` cell of notebook 02 (``notebooks/02_lifting_error_analysis.ipynb``,
+    one person, one landmark at a time, checked there and in
+    ``tests/test_nb02_lifting_by_hand.py`` against this function) and
+    :func:`rposelib.benchmarks.baselines.lift_reference` (the same loop with the
+    ``max_gap`` guard, the oracle of ``tests/test_lifting.py``).
+
     Args:
         keypoints2d: (P, J, 3) u, v (pixels of the full frame), score in [0, 1];
             score 0 = not detected (its u, v are ignored and may be NaN).
