@@ -359,6 +359,13 @@ class PoseRegressor(nn.Module):
     ) -> np.ndarray:
         """Refine lifted poses (evaluation mode, no gradient).
 
+        An optimised path (numpy views of the statistics, inference mode, one pass per
+        ``batch_size`` poses). The readable version, every layer written out in torch
+        (standardise, first linear, the blocks' FC + batch norm + ReLU + skip, last linear,
+        shortcut, un-standardise), is ``forward_by_hand`` in notebook 04
+        (``notebooks/04_residual_vs_coordinate_regression.ipynb``, "The forward pass by
+        hand"); ``tests/test_nb04_regressor_by_hand.py`` checks that both agree.
+
         The per-call work besides the forward is O(N): the shape checks, one finiteness
         test and the (de)standardisation; a model already in evaluation mode is not
         switched, and N <= ``batch_size`` poses take one pass without copies.

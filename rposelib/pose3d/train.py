@@ -48,7 +48,6 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass, fields, replace
-from dataclasses import replace as dc_replace
 from pathlib import Path
 from typing import Any
 
@@ -90,7 +89,6 @@ __all__ = [
     "train_variants",
     "matched_errors",
     "error_by_position",
-    "shifted",
 ]
 
 
@@ -260,6 +258,11 @@ def regression_loss(
     """Smooth-L1 over xyz, averaged over valid joints: (B, J, 3), (B, J, 3), (B, J) -> ().
 
     ``beta`` (standardised units) is where the loss turns from quadratic to linear.
+    The readable version, written out with ``torch.where`` (``d**2 / (2 beta)`` below
+    ``beta``, ``|d| - beta / 2`` above, summed over x, y, z, averaged over the labelled
+    joints), is the "loss by hand" cell of notebook 04
+    (``notebooks/04_residual_vs_coordinate_regression.ipynb``);
+    ``tests/test_nb04_regressor_by_hand.py`` checks that both agree.
     ``num_valid`` replaces the batch's count of valid joints as the divisor (a
     distributed step divides every rank's sum by the global count over ``W``).
     """
@@ -686,15 +689,3 @@ def error_by_position(
             out["mpjpe_cm"][b] = 100.0 * e.mean()
             out["ap10"][b] = 100.0 * (e <= 0.10).mean()
     return out
-
-
-def shifted(ls: Any, dx: float = 0.0, dz: float = 0.0) -> Any:
-    """A copy of a LiftedSet with every lifted and true pose translated by ``(dx, 0, dz)`` m.
-
-    A thought experiment for "people anywhere in the scene": the same bodies, moved
-    rigidly (a real lifting of a moved person would also see it from a slightly
-    different angle, which this ignores).
-    """
-
-    t = np.asarray([dx, 0.0, dz], np.float32)
-    return dc_replace(ls, lifted=ls.lifted + t, gt=ls.gt + t, info={**ls.info, "shift": [dx, dz]})
