@@ -21,6 +21,8 @@ conditional mean with ``d`` re-normalised to a unit vector and ``s`` kept
 positive. :meth:`LimbPrior.recover` walks :data:`~rposelib.skeleton.LIMB_ORDER`
 from the spine so that a parent limb is always placed before its children;
 it is vectorised over people (the only Python loop is over the 14 limbs).
+The readable per-person walk is in notebook 03 and in
+:func:`rposelib.benchmarks.baselines.recover_reference`.
 
 Fallbacks (the acceptance rule of :func:`rposelib.pose3d.lifting.accept_people`
 normally guarantees that they are not needed):
@@ -376,7 +378,11 @@ class LimbPrior:
 
     # -- Gaussian queries ----------------------------------------------------------------
     def conditional_mean(self, limb: int, parent_features: np.ndarray) -> np.ndarray:
-        """Mean of ``p(f_limb | f_parent)``.
+        """Mean of ``p(f_limb | f_parent)``: ``μ_c + Σ_cp Σ_pp⁻¹ (f_parent - μ_p)``.
+
+        The gain ``Σ_cp Σ_pp⁻¹`` is precomputed; the same formula written out
+        with one :func:`numpy.linalg.solve` is in notebook 03 (section 3), and
+        :func:`gaussian_condition` is the general case.
 
         Args:
             limb: limb index (for the spine, the marginal mean is returned).
@@ -421,6 +427,15 @@ class LimbPrior:
     # -- recovery ------------------------------------------------------------------------
     def recover(self, points: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fill missed joints with the conditional mean of their limb.
+
+        This is the optimised path: vectorised over people, one tree level at a
+        time, with the conditional means precomputed as affine maps. The readable
+        version is the per-person walk down :data:`~rposelib.skeleton.LIMB_ORDER`
+        written out in ``notebooks/03_limb_prior_recovery.ipynb`` (section 4,
+        ``walk_down_the_tree``, for people with a spine) and
+        :func:`rposelib.benchmarks.baselines.recover_reference` (the same walk with
+        the fallbacks of the module docstring); ``tests/test_prior.py`` and
+        ``tests/test_nb03_limb_walk.py`` check that they agree with this one.
 
         Args:
             points: (P, J, 3) metres, camera frame; values at missed joints are
