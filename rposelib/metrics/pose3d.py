@@ -3,8 +3,17 @@
 The paper (Section IV) reports, per landmark, the average precision at 10 cm
 (a prediction is correct when it lies within 10 cm of the ground truth) and the
 mean per-joint position error in centimetres; mAP and mMPJPE average them over
-the 15 landmarks. Table 2 groups the landmarks in body parts, left and right
-averaged (:data:`rposelib.skeleton.BODY_PARTS`).
+the 15 landmarks (not over the 9 body-part rows of a table). Table 2 groups the
+landmarks in body parts, left and right averaged (:data:`rposelib.skeleton.BODY_PARTS`).
+
+AP@k here is a *hit rate over ground-truth joints*: the share of labelled joints
+whose matched prediction lies within k. A ground-truth person nobody predicted
+counts as misses; a false detection (a prediction matched to no one) does not
+lower it, and is only counted (:class:`MultiPersonReport`). The readable versions
+of the person matching and of AP@10cm, a few lines each, are built by hand in
+notebook 05 (``notebooks/05_multi_person_evaluation.ipynb``, sections "Matching
+predictions to people" and "AP@10cm by hand") and checked there against
+:func:`match_people` and :meth:`PartTable.from_errors`.
 
 Conventions:
     * poses are ``(N, J, 3)`` metres in the camera frame;
@@ -123,6 +132,10 @@ class PartTable:
         cls, errors: np.ndarray, valid: np.ndarray | None = None, threshold: float = 0.10
     ) -> PartTable:
         """Build the table from per-joint errors.
+
+        AP per joint is ``100 * (valid joints with error < threshold) / (valid joints)``;
+        a missing prediction (NaN) is a miss. This is the vectorised form of the
+        per-frame loop written out in notebook 05 ("AP@10cm by hand").
 
         Args:
             errors: (N, J) metres, NaN = missing prediction.
@@ -307,6 +320,10 @@ def match_people(
 
     The cost of a pair is the mean distance over the joints valid in both; a
     pair with no common joint, or whose cost exceeds ``gate``, cannot match.
+    Among the pairings of the allowed pairs, :func:`scipy.optimize.linear_sum_assignment`
+    picks one with the most pairs and, among those, the least total cost (gated pairs
+    enter it at a prohibitive cost and are dropped afterwards). Notebook 05 builds the
+    same matching by hand, in a few lines, and checks that it finds the same pairs.
 
     Args:
         pred: (P, J, 3) metres (NaN joints count as not valid).
