@@ -28,6 +28,15 @@ The four steps of OpenPose's association (Cao et al. 2017), which the paper's
 (0 = not detected, then ``u = v = 0``). Everything is numpy/scipy and
 vectorised over pixels, channels and candidate pairs; the only Python loops
 run over the 14 limbs and the matched pairs (a handful per limb).
+
+**The readable version.** Notebook ``notebooks/01_2d_pose_training.ipynb``
+(section 6, "From scratch") writes steps 2 and 3 for one limb in plain loops:
+the line integral of one candidate pair (sample points between the two peaks,
+dot with the unit direction, mean, length penalty, agreement test), which it
+checks against :func:`score_limbs`, and a greedy one-to-one matching by
+descending score (OpenPose's), which it checks gives the same pairs as
+:func:`match_limbs` on a crowded frame. ``tests/test_nb01_readable.py`` checks
+the same two against the library on other frames.
 """
 
 from __future__ import annotations
@@ -273,7 +282,9 @@ def score_limbs(
     """PAF line-integral score of every candidate pair, per limb.
 
     Every pair of every limb is scored in one vectorised pass (the pairs of all
-    limbs side by side), then cut into one ``(nA, nB)`` matrix per limb.
+    limbs side by side), then cut into one ``(nA, nB)`` matrix per limb. The
+    readable version, one pair at a time, is ``limb_score`` in notebook 01
+    (``notebooks/01_2d_pose_training.ipynb``, section 6).
 
     Args:
         pafs: (2 L, h, w) part affinity fields.
@@ -357,7 +368,11 @@ def match_limbs(candidates: list[LimbCandidates], peaks: Peaks) -> list[LimbCand
     Each peak is used at most once per limb; the assignment maximises the summed
     PAF score among the accepted pairs. Where no two accepted pairs share a peak
     (one person in view, and most limbs of a crowd) that assignment is every
-    accepted pair, and the Hungarian solver is skipped.
+    accepted pair, and the Hungarian solver is skipped. The readable version is
+    the greedy matching of notebook 01 (``greedy_match`` in
+    ``notebooks/01_2d_pose_training.ipynb``, section 6): pairs by descending
+    score, each peak once. It usually gives the same pairs; it can differ where
+    a peak's best pair blocks a better total (its Exercise 4).
     """
     for cand in candidates:
         s = cand.score

@@ -34,7 +34,11 @@ limb's PAF is drawn only when both its ends are labelled. The 2D metric
 ground-truth joints are "don't care".
 
 Everything is vectorised over frames, people, joints and limbs (no Python loop
-over pixels, joints or limbs).
+over pixels, joints or limbs). **The readable version**, one joint's confidence
+map and one limb's PAF written person by person from the definitions above, is
+in notebook ``notebooks/01_2d_pose_training.ipynb`` (section 2, "From
+scratch"), which checks both against :func:`make_targets`;
+``tests/test_nb01_readable.py`` checks the same on other frames.
 """
 
 from __future__ import annotations

@@ -26,6 +26,7 @@ import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.collections import LineCollection
+from matplotlib.colors import BoundaryNorm, ListedColormap
 
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
@@ -427,6 +428,7 @@ def plot_heatmaps(
     joints: Sequence[int] | None = None,
     ncols: int = 5,
     panel_size: float = 2.2,
+    colorbar: bool = True,
 ) -> plt.Figure:
     """One panel per joint confidence map (optionally over the depth frame).
 
@@ -436,6 +438,8 @@ def plot_heatmaps(
         joints: joint indices to show (default all J).
         ncols: panels per row.
         panel_size: inches per panel.
+        colorbar: add one colorbar for all panels (the ``hot`` scale of the
+            confidence, 0 to 1; over the depth frame it is the colour at full opacity).
 
     Returns:
         The matplotlib figure.
@@ -458,6 +462,9 @@ def plot_heatmaps(
             ax.imshow(hm[j], cmap="hot", vmin=0.0, vmax=1.0)
         ax.set_title(JOINT_NAMES[j], fontsize=8)
     fig.tight_layout()
+    if colorbar:  # after tight_layout, which does not know colorbars spanning several axes
+        scale = plt.cm.ScalarMappable(norm=plt.Normalize(0.0, 1.0), cmap="hot")
+        fig.colorbar(scale, ax=axes.ravel().tolist(), shrink=0.8, label="confidence")
     return fig
 
 
@@ -468,6 +475,7 @@ def plot_pafs(
     ax: plt.Axes | None = None,
     step: int = 1,
     min_norm: float = 0.2,
+    colorbar: bool = False,
 ) -> plt.Axes:
     """Part affinity fields as arrows, one colour per limb.
 
@@ -479,6 +487,8 @@ def plot_pafs(
         ax: axes to draw on (default: a new figure).
         step: draw every ``step``-th grid cell.
         min_norm: skip cells whose vector is shorter than this.
+        colorbar: add a colorbar beside ``ax`` that names the limb of each arrow
+            colour (one band per limb of ``limbs``).
 
     Returns:
         The axes.
@@ -526,6 +536,13 @@ def plot_pafs(
         ax.set_xlim(-0.5, w - 0.5)
         ax.set_ylim(h - 0.5, -0.5)
     ax.set_axis_off()
+    if colorbar and limbs:
+        bands = ListedColormap(colours[limbs])
+        norm = BoundaryNorm(np.arange(len(limbs) + 1) - 0.5, len(limbs))
+        cb = ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=bands), ax=ax)
+        cb.set_ticks(np.arange(len(limbs)), labels=[LIMB_NAMES[li] for li in limbs])
+        cb.ax.tick_params(labelsize=6, length=0)
+        cb.ax.invert_yaxis()  # the first limb on top
     return ax
 
 
