@@ -13,7 +13,7 @@ from rposelib.config import pick
 from rposelib.metrics.smoothing import RampSignal, ramp_lag_ms, ramp_signal, rest_jitter_cm
 from rposelib.pose3d.tracking import OneEuroFilter, OneEuroParams, Tracker, TrackerConfig
 from rposelib.synth.sequence import sequence_states
-from rposelib.viz.timeline import TENTATIVE, identity_timeline
+from rposelib.viz.timeline import MISSED, TENTATIVE, identity_timeline
 
 # the notebook's parameters
 MIN_CUTOFF_HZ = 1.0
@@ -102,7 +102,7 @@ def exercise_3() -> None:
     assert c_jit < l_jit, (c_jit, l_jit)
 
 
-def _tracked_timeline(config: TrackerConfig, noise_m: float = 0.015):
+def _tracked_timeline(config: TrackerConfig, noise_m: float = 0.01):
     """The notebook's sequence (its true people, no rendering) with noisy detections, tracked."""
     states = sequence_states("panoptic", N_FRAMES, SEED, people=PEOPLE)
     rng = np.random.default_rng(SEED)
@@ -115,17 +115,29 @@ def _tracked_timeline(config: TrackerConfig, noise_m: float = 0.015):
     )
 
 
+def main_track_share(timeline) -> float:
+    """Mean over people of the share of their frames spent on their most frequent track."""
+    shares = []
+    for row in timeline.tracks:
+        seen = row[row != MISSED]
+        ids = seen[seen >= 0]
+        top = np.bincount(ids).max() if len(ids) else 0
+        shares.append(top / max(len(seen), 1))
+    return float(np.mean(shares))
+
+
 def exercise_4() -> None:
-    """min_hits=1: no tentative start; gate 2 cm: far fewer frames with a confirmed identity."""
+    """min_hits=1: no tentative start; a 2 cm gate breaks the tracks."""
     base = _tracked_timeline(TrackerConfig(smoothing=None))
     at_once = _tracked_timeline(TrackerConfig(smoothing=None, min_hits=1))
     narrow = _tracked_timeline(TrackerConfig(smoothing=None, gate_m=0.02))
-    present = base.tracks[:, 0] != -2  # people seen in the first frame
+    present = base.tracks[:, 0] != MISSED  # people seen in the first frame
     assert np.all(base.tracks[present, :2] == TENTATIVE), base.tracks[:, :3]
     assert not np.any(at_once.tracks == TENTATIVE), "min_hits=1 still shows tentative frames"
-    confirmed = {k: int(np.sum(t.tracks >= 0)) for k, t in (("0.45", base), ("0.02", narrow))}
-    print("person-frames with a confirmed identity, by gate (m):", confirmed)
-    assert confirmed["0.02"] < 0.5 * confirmed["0.45"], confirmed
+    share = {gate: main_track_share(t) for gate, t in (("0.45", base), ("0.02", narrow))}
+    print("share of each person's frames on their main track, by gate (m):", share)
+    assert share["0.45"] > 0.9, share
+    assert share["0.02"] < 0.8 * share["0.45"], share
 
 
 if __name__ == "__main__":
