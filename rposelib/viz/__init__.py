@@ -15,6 +15,9 @@
   pipeline's predictions when its checkpoints exist.
 * :mod:`rposelib.viz.fake` — ground truth plus noise standing in for
   predictions (never a result).
+* :mod:`rposelib.viz.palette` — one colour per method in every figure.
+* :mod:`rposelib.viz.timeline` — matplotlib: the identity timeline of tracked
+  people, in the track colours.
 """
 
 from rposelib.viz.browse import (
