@@ -23,12 +23,13 @@ from rposelib.viz.palette import METHOD_COLOURS
 
 __all__ = ["plot_precision_recall", "plot_parts", "plot_cost", "plot_cost_matrix", "STAGE_COLOURS"]
 
-#: Colour of each pipeline stage in :func:`plot_cost` (none of them a method's colour).
+#: Colour of each pipeline stage in :func:`plot_cost`: four steps of the cividis map, so that
+#: no stage looks like a method of :mod:`rposelib.viz.palette`.
 STAGE_COLOURS = {
-    "cnn": "#4c72b0",
-    "grouping": "#dd8452",
-    "lifting": "#55a868",
-    "regressor": "#8172b2",
+    "cnn": "#002b62",
+    "grouping": "#666970",
+    "lifting": "#aea371",
+    "regressor": "#f3db42",
 }
 STAGE_LABELS = {
     "cnn": "2D CNN",
