@@ -70,7 +70,7 @@ from rposelib.pose3d.regressor import (
     load_regressor,
     save_regressor,
 )
-from rposelib.skeleton import FLIP_PERM, TORSO
+from rposelib.skeleton import FLIP_PERM
 
 __all__ = [
     "TrainConfig",
@@ -88,7 +88,6 @@ __all__ = [
     "variant_tables",
     "train_variants",
     "matched_errors",
-    "error_by_position",
 ]
 
 
@@ -650,42 +649,3 @@ def matched_errors(ls: Any, poses: np.ndarray | None = None) -> tuple[np.ndarray
     m = ls.match >= 0
     gt = ls.gt[ls.match[m]]
     return np.linalg.norm(poses[m] - gt, axis=-1), ls.gt_valid[ls.match[m]]
-
-
-def error_by_position(
-    ls: Any,
-    poses: np.ndarray | None = None,
-    axis: str = "x",
-    bins: int | np.ndarray = 6,
-) -> dict[str, np.ndarray]:
-    """MPJPE and AP@10cm of the matched people binned by where they stand.
-
-    Args:
-        ls: a LiftedSet.
-        poses: predictions aligned with ``ls.lifted`` (default the lifted poses).
-        axis: ``"x"`` (lateral offset of the torso from the optical axis, metres) or
-            ``"z"`` (distance of the torso from the camera, metres).
-        bins: number of equal-count bins or explicit bin edges (metres).
-
-    Returns:
-        dict with ``centre`` (B,), ``mpjpe_cm`` (B,), ``ap10`` (B,), ``count`` (B,).
-    """
-
-    err, val = matched_errors(ls, poses)
-    m = ls.match >= 0
-    pos = ls.gt[ls.match[m], TORSO, {"x": 0, "z": 2}[axis]]
-    if np.ndim(bins) == 0:
-        edges = np.quantile(pos, np.linspace(0, 1, int(bins) + 1)) if len(pos) else np.zeros(2)
-    else:
-        edges = np.asarray(bins, dtype=np.float64)
-    idx = np.clip(np.searchsorted(edges, pos, side="right") - 1, 0, len(edges) - 2)
-    out = {k: np.full(len(edges) - 1, np.nan) for k in ("centre", "mpjpe_cm", "ap10", "count")}
-    for b in range(len(edges) - 1):
-        sel = idx == b
-        e = err[sel][val[sel]]
-        out["centre"][b] = 0.5 * (edges[b] + edges[b + 1])
-        out["count"][b] = int(sel.sum())
-        if e.size:
-            out["mpjpe_cm"][b] = 100.0 * e.mean()
-            out["ap10"][b] = 100.0 * (e <= 0.10).mean()
-    return out
