@@ -12,15 +12,22 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
+import torch
 
 from rposelib.config import pick
 from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.regimes import BANDS, RegimeBands, regime_study
 from rposelib.metrics import PartTable, evaluate_frames, match_people
 from rposelib.pipeline import Pipeline, PipelineEvaluation, evaluate_pipeline
 
 N_FRAMES = pick(32, 8)  # as the notebook's parameters
 GATE = 0.5  # metres
 AP_THRESHOLD = 0.10  # metres
+# the fair test, as the notebook's parameters (the smallest training set of its curve)
+REGIME_SIZE = pick(30, 20)
+REGIME_TEST = pick(40, 12)
+REGIME_STEPS = pick(400, 150)
+REGIME_WIDTH = pick(256, 128)
 
 
 @cache
@@ -117,7 +124,41 @@ def exercise_4() -> None:
         assert found.mAP > full.mAP, (found.mAP, full.mAP)
 
 
+def exercise_5() -> None:
+    """Train where the far people stand: C-Reg recovers there far more than R-Pose changes;
+    trained far and tested near, both fall, R-Pose stays ahead of C-Reg."""
+    torch.set_num_threads(1)
+    near = BANDS["panoptic"]
+    far = RegimeBands(train=near.unseen, unseen=near.train)  # the bands swapped
+    maps = {}
+    for trained, bands in (("near", near), ("far", far)):
+        res = regime_study(
+            "panoptic",
+            (REGIME_SIZE,),
+            REGIME_TEST,
+            variants=("rpose", "creg"),
+            width=REGIME_WIDTH,
+            steps=REGIME_STEPS,
+            bands=bands,
+            baseline=False,
+            progress=False,
+        )
+        for regime in ("seen", "unseen"):
+            tested = trained if regime == "seen" else ("far" if trained == "near" else "near")
+            for m in ("R-Pose", "C-Reg"):
+                maps[(m, trained, tested)] = res.value(regime, REGIME_SIZE, m)
+    for (m, trained, tested), v in sorted(maps.items()):
+        print(f"{m:7s} trained {trained:4s} tested {tested:4s}: mAP {v:.1f}")
+    gain = {m: maps[(m, "far", "far")] - maps[(m, "near", "far")] for m in ("R-Pose", "C-Reg")}
+    print("gain on the far people from training there:", {m: round(g, 1) for m, g in gain.items()})
+    assert gain["C-Reg"] > gain["R-Pose"] + 10, gain
+    assert maps[("R-Pose", "far", "near")] > maps[("C-Reg", "far", "near")], maps
+    assert maps[("R-Pose", "far", "near")] < maps[("R-Pose", "near", "near")], maps
+    assert maps[("C-Reg", "far", "near")] < maps[("C-Reg", "near", "near")], maps
+
+
 if __name__ == "__main__":
-    for k, fn in enumerate((exercise_1, exercise_2, exercise_3, exercise_4), start=1):
+    exercises = (exercise_1, exercise_2, exercise_3, exercise_4, exercise_5)
+    for k, fn in enumerate(exercises, start=1):
         print(f"-- exercise {k}")
         fn()
