@@ -12,7 +12,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-import torch
 
 from rposelib.config import pick
 from rposelib.datasets.shards import load_tiny
@@ -127,7 +126,9 @@ def exercise_4() -> None:
 def exercise_5() -> None:
     """Train where the far people stand: C-Reg recovers there far more than R-Pose changes;
     trained far and tested near, both fall, R-Pose stays ahead of C-Reg."""
-    torch.set_num_threads(1)
+    import torch  # here, after rposelib (its import sets OMP_WAIT_POLICY before torch starts)
+
+    torch.set_num_threads(1)  # small networks: one thread is as fast
     near = BANDS["panoptic"]
     far = RegimeBands(train=near.unseen, unseen=near.train)  # the bands swapped
     maps = {}
