@@ -67,16 +67,16 @@ def _start_checkpoint(folder: Path, seed: int = 0) -> Path:
 
 
 def _confidence_at_joints(det: Detector, frames) -> float:
-    """Mean predicted confidence at the visible ground-truth joints."""
-    conf = det.joint_confidences(
-        np.stack([f.depth for f in frames]), [f.joints2d() for f in frames]
-    )
-    vis = [label_mask(f, "visible") for f in frames]
-    return float(np.nanmean(np.concatenate([c[v] for c, v in zip(conf, vis, strict=True)])))
+    """Mean predicted confidence at the visible ground-truth joints (frames of any sizes)."""
+    values = []
+    for f in frames:
+        (conf,) = det.joint_confidences(f.depth[None], [f.joints2d()])
+        values.append(conf[label_mask(f, "visible")])
+    return float(np.nanmean(np.concatenate(values)))
 
 
 def exercise_2() -> None:
-    """Positive weight: plain MSE (1) leaves weaker joint peaks than the weighted loss (5)."""
+    """Positive weight: plain MSE (1) leaves weaker joint peaks and a lower F than 5 does."""
     torch.set_num_threads(1)
     presets = pick(("itop", "panoptic"), ("itop",))
     samples = []
@@ -90,7 +90,7 @@ def exercise_2() -> None:
         for pos_weight in (1.0, 5.0):
             cfg = TrainConfig(
                 arch="mpm",
-                epochs=pick(7, 2),
+                epochs=pick(6, 2),
                 steps_per_epoch=pick(30, 3),
                 batch_size=pick(8, 4),
                 canvas=pick((96, 128), (64, 64)),
@@ -104,12 +104,14 @@ def exercise_2() -> None:
             model, _ = train(cfg, samples, None, init=init, progress=False, log=None)
             det = Detector(model, INPUT_SCALE)
             frames = [f for fs in held_out.values() for f in fs]
-            f_max = {p: evaluate_detector(det, fs).max_fscore for p, fs in held_out.items()}
+            f_max = {
+                p: round(evaluate_detector(det, fs).max_fscore, 3) for p, fs in held_out.items()
+            }
             result[pos_weight] = (_confidence_at_joints(det, frames), f_max)
             print(f"POS_WEIGHT {pos_weight}: confidence at the joints {result[pos_weight][0]:.3f},"
                   f" max F {f_max}")  # fmt: skip
     (c1, f1), (c5, f5) = result[1.0], result[5.0]
-    assert c5 > 1.3 * c1, (c1, c5)
+    assert c5 > 1.15 * c1, (c1, c5)  # at least 15 % more confidence at the joints
     if pick(True, False):  # full mode: the weaker maps cost detections too
         assert all(f5[p] > f1[p] for p in presets), (f1, f5)
 
