@@ -1,7 +1,12 @@
 """Notebook 03's by-hand pieces agree with the library: the pairwise Gaussian of one limb and
-its parent, the conditional mean and covariance, and the walk down the limb tree."""
+its parent, the conditional mean and covariance, and the walk down the limb tree (the walk is
+compiled from the notebook's own cell, so the test follows the notebook)."""
 
 from __future__ import annotations
+
+import ast
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,22 +16,25 @@ from rposelib.datasets.shards import load_tiny
 from rposelib.pose3d.prior import LimbPrior, limb_features
 
 J = sk.NUM_JOINTS
+NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "03_limb_prior_recovery.ipynb"
 
 
-def walk_down_the_tree(pose: np.ndarray, det: np.ndarray, prior: LimbPrior) -> np.ndarray:
-    """The notebook's readable walk: one person with a spine, (J, 3) -> (J, 3)."""
-    pose, have = pose.astype(np.float64), det.copy()
-    assert have[sk.NECK] and have[sk.TORSO]
-    for li in sk.LIMB_ORDER[1:]:
-        a, b = sk.LIMBS[li]
-        if have[b]:
-            continue
-        pa, pb = sk.LIMBS[sk.PARENT_LIMB[li]]
-        v = pose[pb] - pose[pa]
-        m = prior.conditional_mean(li, np.append(v / np.linalg.norm(v), np.linalg.norm(v)))
-        pose[b] = pose[a] + m[:3] / np.linalg.norm(m[:3]) * m[3]
-        have[b] = True
-    return pose
+def _notebook_walk():
+    """The notebook's readable walk (``walk_down_the_tree``), compiled from its cell."""
+    cells = json.loads(NOTEBOOK.read_text())["cells"]
+    hits = [
+        "".join(c["source"]) for c in cells if "def walk_down_the_tree(" in "".join(c["source"])
+    ]
+    assert len(hits) == 1, "notebook 03 must define walk_down_the_tree in one cell"
+    tree = ast.parse(hits[0])
+    defs = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
+    defs = [n for n in defs if n.name == "walk_down_the_tree"]
+    namespace = {"np": np, "sk": sk}
+    exec(compile(ast.Module(body=defs, type_ignores=[]), str(NOTEBOOK), "exec"), namespace)
+    return namespace["walk_down_the_tree"]
+
+
+walk_down_the_tree = _notebook_walk()
 
 
 @pytest.fixture(scope="module")

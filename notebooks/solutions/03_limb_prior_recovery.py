@@ -106,6 +106,57 @@ def exercise_4() -> None:
         )
     assert gain[1.5] > 0 > gain[4.0], gain  # the prior wins at 1.5 px and loses at 4 px
     assert far_off[1.5] < 0.05 < 0.20 < far_off[4.0], far_off  # a few percent, then over a fifth
+    _exercise_4_guard(prior, marginal)
+
+
+def _plausible_upper_arms(prior: LimbPrior, lifted: np.ndarray, k: float = 3.0) -> np.ndarray:
+    """(N, 2) bool: the lifted right / left upper arm's length is within ``k`` prior stds."""
+    feats = limb_features(lifted)
+    ok = []
+    for name in ("R_Shoulder-R_Elbow", "L_Shoulder-L_Elbow"):
+        li = sk.LIMB_NAMES.index(name)
+        z = (feats[:, li, 3] - prior.limb_mean[li, 3]) / np.sqrt(prior.limb_cov[li, 3, 3])
+        ok.append(np.abs(z) <= k)  # False for NaN (an arm that was not lifted) too
+    return np.stack(ok, axis=1)
+
+
+def _exercise_4_guard(prior: LimbPrior, marginal: LimbPrior) -> None:
+    """One answer to the question: condition only on plausible parent limbs.
+
+    A hand whose lifted upper arm is more than 3 standard deviations too long or
+    short for the prior is placed with the marginal instead of the conditional
+    mean. At 1.5 px this keeps the prior's gain; at 4 px it is about as good as
+    the marginal, far better than the plain prior.
+    """
+    for sigma in (1.5, 4.0):
+        g = _lifted(sigma)
+        det = simulate_missed(g.available, "random", n_missed=3, seed=1)
+        keep, _ = accept_people(det)
+        m = (g.available & ~det & keep[:, None])[:, HANDS]
+        with_prior = prior.recover(g.lifted, det)[0]
+        with_marginal = marginal.recover(g.lifted, det)[0]
+        guarded = with_prior.copy()
+        bad = ~_plausible_upper_arms(prior, g.lifted)  # (N, 2), the order of HANDS
+        for k, hand in enumerate(HANDS):
+            guarded[bad[:, k], hand] = with_marginal[bad[:, k], hand]
+        err = {
+            name: np.linalg.norm(pose - g.gt, axis=-1)[:, HANDS][m].mean() * 100
+            for name, pose in (
+                ("prior", with_prior),
+                ("marginal", with_marginal),
+                ("guarded", guarded),
+            )
+        }
+        print(
+            f"PIXEL_SIGMA={sigma}: hands' mean error (cm)",
+            {k: round(float(v), 1) for k, v in err.items()},
+        )
+        if sigma == 1.5:
+            assert err["guarded"] < err["marginal"], err  # the prior's gain is kept
+        else:
+            assert err["guarded"] < err["marginal"] + 1.0 < err["prior"], (
+                err
+            )  # close to the marginal
 
 
 if __name__ == "__main__":
