@@ -534,8 +534,10 @@ def train(
         history["val_loss"].append(vl)
         history["fscore"].append(fs)
         fs_txt = ", ".join(f"F[{k}] {v:.3f}" for k, v in fs.items())
+        # an epoch without validation (val_every, or no validation frames) says so, not "nan"
+        val_txt = f", val loss {vl:.4f}" if np.isfinite(vl) else ", not validated"
         say(
-            f"epoch {epoch + 1}/{cfg.epochs}: loss {history['loss'][-1]:.4f}, val loss {vl:.4f}"
+            f"epoch {epoch + 1}/{cfg.epochs}: loss {history['loss'][-1]:.4f}{val_txt}"
             f"{', ' + fs_txt if fs_txt else ''} ({history['seconds'][-1]:.0f} s)"
         )
         if out is not None and where.is_main:
