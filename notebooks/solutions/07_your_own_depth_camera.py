@@ -11,8 +11,9 @@ import numpy as np
 
 from rposelib.config import pick
 from rposelib.metrics.smoothing import RampSignal, ramp_lag_ms, ramp_signal, rest_jitter_cm
+from rposelib.pipeline import Pipeline
 from rposelib.pose3d.tracking import OneEuroFilter, OneEuroParams, Tracker, TrackerConfig
-from rposelib.synth.sequence import sequence_states
+from rposelib.synth.sequence import generate_sequence, sequence_states
 from rposelib.viz.timeline import MISSED, TENTATIVE, identity_timeline
 
 # the notebook's parameters
@@ -115,6 +116,25 @@ def _tracked_timeline(config: TrackerConfig, noise_m: float = 0.01):
     )
 
 
+def _pipeline_timeline(config: TrackerConfig):
+    """The notebook's sequence through the shipped pipeline, its raw poses re-tracked (cell 24)."""
+    frames = generate_sequence("panoptic", N_FRAMES, SEED, people=PEOPLE)
+    results = list(Pipeline.from_pretrained(setting="panoptic").track(frames))
+    raw = [
+        np.stack([p.joints3d_raw for p in r.people]) if r.people else np.zeros((0, 15, 3))
+        for r in results
+    ]
+    tracker = Tracker(config)
+    out = [tracker.update(p, r.timestamp) for p, r in zip(raw, results, strict=True)]
+    return identity_timeline(
+        [f.joints3d() for f in frames],
+        [np.array([p.person_id for p in f.people]) for f in frames],
+        [u.poses for u in out],
+        [u.track_ids for u in out],
+        gt_valid=[f.valid() for f in frames],
+    )
+
+
 def main_track_share(timeline) -> float:
     """Mean over people of the share of their frames spent on their most frequent track."""
     shares = []
@@ -138,6 +158,13 @@ def exercise_4() -> None:
     print("share of each person's frames on their main track, by gate (m):", share)
     assert share["0.45"] > 0.9, share
     assert share["0.02"] < 0.8 * share["0.45"], share
+    # on the pipeline's own poses, as in the notebook's cell: identity switches appear
+    piped = _pipeline_timeline(TrackerConfig(smoothing=None, gate_m=0.02))
+    tracks = np.unique(piped.tracks[piped.tracks >= 0])
+    print(f"pipeline poses, 2 cm gate: switches {piped.switches()}, {len(tracks)} tracks")
+    assert sum(piped.switches()) > 0, piped.switches()
+    if pick(True, False):  # the full 90 frames: more tracks than people
+        assert len(tracks) > len(piped.person_ids), tracks
 
 
 if __name__ == "__main__":
