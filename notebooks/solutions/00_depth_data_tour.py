@@ -113,11 +113,13 @@ def exercise_4() -> None:
     assert np.abs(back[:, 2] - joints[:, 2]).max() < 1e-6  # z is exact
     assert np.all(err <= bound * 1.001 + 1e-6), float((err / bound).max())
     assert err.max() > 0.5 * bound.max()  # the bound is reached, not just respected
+    bound_3m = np.sqrt(2) * 3.0 / (2 * ITOP_XTION.fx)
+    assert round(100 * bound_3m, 2) == 0.74, bound_3m  # the notebook's "0.74 cm at 3 m"
     exact = ITOP_XTION.lift(uv, z)
     assert np.abs(exact - joints).max() < 1e-4  # the sub-pixel (u, v) has no such error
     print(
         f"exercise 4: rounded pixels miss by up to {100 * err.max():.2f} cm "
-        f"(bound at 3 m: {100 * np.sqrt(2) * 3 / (2 * ITOP_XTION.fx):.2f} cm)"
+        f"(bound at 3 m: {100 * bound_3m:.2f} cm)"
     )
 
 
