@@ -40,7 +40,8 @@ def book(tmp_path_factory) -> Path:
     nbs = root / "nbs"
     nbs.mkdir()
     _notebook(nbs / "00_first.ipynb", "00 · First")
-    bar = "from tqdm import tqdm\nfor _ in tqdm(range(5), mininterval=0):\n    pass\nprint(42)"
+    bar = "from tqdm import tqdm\nfor _ in tqdm(range(5), mininterval=0):\n    print(end='')\n"
+    bar += "print(42)"
     _notebook(nbs / "01_second.ipynb", "01 · Second", bar)
     (root / "report").mkdir()
     (root / "report" / "report.md").write_text("# Report\n\n| a | b |\n|---|---|\n| 1 | 2 |\n")
@@ -86,6 +87,8 @@ def test_a_progress_bar_is_kept_as_one_text_line(book: Path) -> None:
     nb = nbformat.read(book / "01_second.ipynb", as_version=4)
     bars = [o for o in nb.cells[1].outputs if o.get("name") == "stderr" and "5/5" in o.text]
     assert len(bars) == 1 and "\r" not in bars[0].text and "0/5" not in bars[0].text, bars
+    blank = [o for o in nb.cells[1].outputs if o.output_type == "stream" and not o.text.strip()]
+    assert blank == [], nb.cells[1].outputs
 
 
 def test_pages_need_no_network(book: Path) -> None:

@@ -116,7 +116,7 @@ def execute_notebooks(
                     status = _short_error(exc)
                     break
             dt = time.perf_counter() - t0
-            nb, _ = CoalesceStreamsPreprocessor().preprocess(nb, {})  # one text progress bar
+            _tidy_streams(nb)
             nbformat.write(nb, out_dir / path.name)
             (out_dir / path.name).with_suffix(".html").write_text(
                 notebook_html(nb), encoding="utf-8"
@@ -134,6 +134,16 @@ def execute_notebooks(
         else:
             os.environ[SMOKE_ENV] = saved
     return results
+
+
+def _tidy_streams(nb: nbformat.NotebookNode) -> None:
+    """Keep one text line per progress bar: consecutive stream outputs merged, carriage
+    returns applied (nbconvert's coalescing), then blank stream outputs dropped (a bar's
+    closing newline that a ``print`` between its updates left alone)."""
+    CoalesceStreamsPreprocessor().preprocess(nb, {})
+    for cell in nb.cells:
+        if "outputs" in cell:
+            cell.outputs = [o for o in cell.outputs if o.output_type != "stream" or o.text.strip()]
 
 
 def _short_error(exc: BaseException) -> str:
