@@ -40,8 +40,9 @@ def book(tmp_path_factory) -> Path:
     nbs = root / "nbs"
     nbs.mkdir()
     _notebook(nbs / "00_first.ipynb", "00 · First")
-    bar = "from tqdm import tqdm\nfor _ in tqdm(range(5), mininterval=0):\n    print(end='')\n"
-    bar += "print(42)"
+    # the bar's closing newline reaches the kernel after the print: a blank stderr output
+    bar = "import time\nfrom tqdm import tqdm\nfor _ in tqdm(range(5), mininterval=0):\n"
+    bar += "    time.sleep(0.05)\nprint(42)"
     _notebook(nbs / "01_second.ipynb", "01 · Second", bar)
     (root / "report").mkdir()
     (root / "report" / "report.md").write_text("# Report\n\n| a | b |\n|---|---|\n| 1 | 2 |\n")
