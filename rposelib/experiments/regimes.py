@@ -28,8 +28,9 @@ cheap: no rendering) puts at least one person in a band that is wanted, and only
 people inside the band count (as training pairs, or as test ground truth). The 2D
 keypoints are, by default, the ground truth made detector-like
 (:class:`~rposelib.pose3d.pairs.NoisyGroundTruth2D`: pixel noise, dropped occluded
-joints), because the 2D CNN costs about 0.2-0.5 s a frame on a CPU; pass
-``source=make_source("detector")`` for the real detector.
+joints), so that the 2D keypoints err the same way (in pixels) in every band and the
+regimes differ in what the 3D stage makes of them; pass ``source=make_source("detector")``
+for the real detector.
 
 Metrics: mAP@10cm over the 15 joints (a hit rate: a joint counts when the method's
 person matched to the ground-truth person has it within 10 cm; people the 2D stage or
