@@ -261,7 +261,7 @@ def plot_frame_2d(
     frame: Frame,
     pred2d: np.ndarray | None = None,
     ax: plt.Axes | None = None,
-    cmap: str = "viridis",
+    cmap: str = "gray",
     show_gt: bool = True,
     title: str | None = None,
     legend: bool = True,
@@ -278,7 +278,8 @@ def plot_frame_2d(
         pred2d: (P, J, 2|3) predicted keypoints (u, v[, score]) drawn dashed,
             in any order (colours follow the row index), or None.
         ax: axes to draw on (default: a new figure).
-        cmap: depth colour map.
+        cmap: depth colour map (grey by default, so that every person's colour stands
+            out; a coloured map hides the skeleton of the same hue).
         show_gt: draw the ground-truth skeletons (solid).
         title: axes title.
         legend: add a legend.
@@ -331,6 +332,7 @@ def plot_frames_grid(
     titles: Sequence[str] | None = None,
     ncols: int = 3,
     width: float = 4.0,
+    cmap: str = "gray",
 ) -> plt.Figure:
     """Several frames side by side, each with its ground truth (solid) and predictions (dashed).
 
@@ -342,6 +344,7 @@ def plot_frames_grid(
         titles: per frame, a title (default none).
         ncols: columns of the grid.
         width: inches per column.
+        cmap: depth colour map (see :func:`plot_frame_2d`).
 
     Returns:
         The figure.
@@ -364,6 +367,7 @@ def plot_frames_grid(
             frames[i],
             preds[i],
             ax=ax,
+            cmap=cmap,
             title=None if titles is None else titles[i],
             legend=False,
         )
