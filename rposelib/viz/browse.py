@@ -560,10 +560,15 @@ def compare_variants(
     fig.update_layout(
         {("scene" if c == 1 else f"scene{c}"): scene for c in range(1, n + 1)},
         height=height,
-        margin=dict(l=0, r=0, t=40, b=0),
+        margin=dict(l=0, r=0, t=75, b=0),  # room for the title above the subplot titles
         template="plotly_white",
         legend=dict(orientation="h", y=0.0, x=0.0, yanchor="top"),
-        title=dict(text=f"person {person}: " + " vs ".join(names), font=dict(size=14)),
+        title=dict(
+            text=f"person {person}: " + " vs ".join(names),
+            font=dict(size=14),
+            y=0.98,
+            yanchor="top",
+        ),
     )
     return fig
 
