@@ -28,7 +28,6 @@ from rposelib.synth import generate
 # the notebook's parameters
 N_FRAMES = pick(400, 40)
 SEED = 2024
-HOLE_FRACTIONS = (0.0, 0.1, 0.3)
 WINDOW = 5
 PLAIN = LiftOptions(window=WINDOW, max_gap=None)
 
@@ -76,18 +75,42 @@ def lift_by_hand(
     return Z[:, None] * (uv1 @ np.linalg.inv(cam.K).T), source
 
 
+def _ray_split_by_hand(res, j: int, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint ``j``'s lifting errors on the people ``mask[:, j]``: along / across the ray (m)."""
+    m = mask[:, j]
+    e = res.error[m, j]  # (n, 3) lifted - true, metres
+    gt = res.gt[m, j].astype(np.float64)
+    r = gt / np.linalg.norm(gt, axis=1, keepdims=True)  # unit rays through the true joints
+    along = np.einsum("nk,nk->n", e, r)  # signed, negative: nearer to the camera
+    across = np.linalg.norm(e - along[:, None] * r, axis=1)
+    return along, across
+
+
 def exercise_1() -> None:
-    """Window 3 and 5 fill punched holes about equally well; 21 more than twice as badly."""
+    """The Torso's error, split by hand along / across its viewing ray, is section 4's."""
     frames = list(_frames())
-    err = {
-        w: analysis.hole_sweep(frames, HOLE_FRACTIONS[-1:], window=w, progress=False)[0]
-        for w in (3, WINDOW, 21)
-    }
-    for w, row in err.items():
-        print(f"exercise 1: window {w:2d}: {row.recovered_mean_cm:5.1f} cm on recovered joints")
-    e3, e5, e21 = (err[w].recovered_mean_cm for w in (3, WINDOW, 21))
-    assert abs(e3 - e5) < 0.25 * e5, (e3, e5)
-    assert e21 > 2 * e5, (e5, e21)
+    j = sk.TORSO
+    g = lift_ground_truth(frames, window=WINDOW)
+    ok = analysis.direct_visible(g)
+    along, across = _ray_split_by_hand(g, j, ok)
+    np.testing.assert_allclose(along, analysis.split_along_ray(g).along[ok[:, j], j], atol=1e-9)
+    bar = analysis.mean_by_joint(analysis.depth_offset(g), ok)[j]  # section 4's figure
+    print(
+        f"exercise 1: exact 2D, {len(along)} torsos: -along {100 * -along.mean():.2f} cm "
+        f"(figure's bar {100 * bar:.2f} cm), max across {1000 * across.max():.4f} mm"
+    )
+    assert across.max() < 1e-3  # on the joint's own ray
+    assert (along < 0).all()  # between the camera and the joint
+    assert bar <= -along.mean() < 1.05 * bar, (-along.mean(), bar)  # the tilted ray: a bit longer
+
+    g15 = lift_ground_truth(frames, analysis.pixel_noise_source(1.5)(frames), window=WINDOW)
+    along15, across15 = _ray_split_by_hand(g15, j, analysis.direct_visible(g15))
+    print(
+        f"exercise 1: 1.5 px noise: |along| {100 * np.abs(along15).mean():.2f} cm, "
+        f"across {100 * across15.mean():.2f} cm"
+    )
+    assert 0.005 < across15.mean() < 0.03, across15.mean()
+    assert across15.mean() < 0.25 * np.abs(along15).mean()
 
 
 def _torso_sources(frame: Frame, options: LiftOptions, sides) -> dict[int, str]:

@@ -8,11 +8,10 @@ outcome the notebook tells the student to expect. Run them all with
 from __future__ import annotations
 
 import functools
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
+from rposelib import skeleton as sk
 from rposelib import viz
 from rposelib.config import pick
 from rposelib.skeleton import JOINT_NAMES
@@ -91,23 +90,56 @@ def exercise_2() -> None:
 
 
 def exercise_3() -> None:
-    """Two exports of the same view: the file grows exactly by the figure's JSON."""
+    """Per joint and per part, on the people both variants found: who wins, what is hardest."""
     frames, variants = _panoptic()
-    pred = next(iter(variants.values()))[0]
-    sizes = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for cap in (1000, MAX_POINTS):
-            fig = viz.frame_figure(frames[0], pred, max_points=cap, voxel_size=VOXEL_SIZE)
-            out = viz.export_html(fig, Path(tmp) / f"view_{cap}.html", title="one frame")
-            sizes[cap] = (out.stat().st_size, viz.figure_nbytes(fig))
-    (html_small, json_small), (html_big, json_big) = sizes[1000], sizes[MAX_POINTS]
+    names = list(variants)
+    valid = np.concatenate([f.valid() for f in frames])  # (N, J) labelled joints
+    errs = {k: viz.person_errors(frames, v) for k, v in variants.items()}
+    both = np.array([all(errs[k][i].found for k in names) for i in range(len(valid))])
+    rows, per_joint = {}, {}
+    for k, v in variants.items():
+        e = np.concatenate(
+            [viz.per_joint_errors_cm(p, f.joints3d()) for f, p in zip(frames, v, strict=True)]
+        )
+        rows[k] = np.where(valid, e, np.nan)[both]  # (people both found, J) cm
+        # the rows are person_errors' people, in its order: their means are its MPJPEs
+        mpjpe = [x.mpjpe_cm for x, ok in zip(errs[k], both, strict=True) if ok]
+        np.testing.assert_allclose(np.nanmean(rows[k], axis=1), mpjpe, rtol=1e-5)
+        per_joint[k] = np.nanmean(rows[k], axis=0)  # (J,) cm
+    a, b = (per_joint[k] for k in names)
+    wins = [JOINT_NAMES[j] for j in np.flatnonzero(a < b)]
+    parts = {
+        k: {part: float(np.mean(pj[list(js)])) for part, js in sk.BODY_PARTS.items()}
+        for k, pj in per_joint.items()
+    }
+    ranked = {k: sorted(v, key=v.get, reverse=True) for k, v in parts.items()}
+    print(f"{int(both.sum())} people both found; {names[0]} lower on {len(wins)} of 15 joints")
+    for k in names:
+        hardest = ", ".join(f"{n} {parts[k][n]:.1f}" for n in ranked[k][:4])
+        print(f"  {k:14s} hardest parts (cm): {hardest}")
+
+    # the person whose hands differ most between the variants, side by side
+    hands = [sk.R_HAND, sk.L_HAND]
+    hand_gap = np.abs(np.nanmean(rows[names[0]][:, hands] - rows[names[1]][:, hands], axis=1))
+    case = [x for x, ok in zip(errs[names[0]], both, strict=True) if ok][int(np.argmax(hand_gap))]
     print(
-        f"HTML {html_small / 1e6:.2f} / {html_big / 1e6:.2f} MB; "
-        f"JSON {json_small / 1e3:.1f} / {json_big / 1e3:.1f} kB"
+        f"  hands differ most ({hand_gap.max():.1f} cm) at frame {case.frame} person {case.person}"
     )
-    assert html_small > 3_000_000 and html_big > 3_000_000  # plotly.js inside: opens offline
-    assert json_big > json_small
-    assert html_big - html_small == json_big - json_small
+    fig = viz.compare_variants(
+        frames[case.frame],
+        {k: v[case.frame] for k, v in variants.items()},
+        person=case.person,
+        max_points=500,
+    )
+    assert {t.scene for t in fig.data} == {"scene", "scene2"}
+
+    if pick(True, False) and "R-Pose" in variants:  # full size, with the pipeline
+        assert len(wins) >= 10 and {"R_Hand", "L_Hand"} <= set(wins), wins
+        assert all(r[0] == "Hands" for r in ranked.values()), ranked
+        assert ranked["R-Pose"][1] == "Elbows", ranked  # second, as in the paper's Table 2
+        elbow_gap = parts["R-Pose"]["Elbows"] - parts["R-Pose"]["Feet"]
+        assert 0 < elbow_gap < 2, elbow_gap  # but less than 2 cm ahead of the feet
+        assert per_joint["R-Pose"][sk.L_ELBOW] < per_joint["R-Pose"][sk.R_FOOT]  # one elbow behind
 
 
 def exercise_4() -> None:
