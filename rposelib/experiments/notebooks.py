@@ -94,27 +94,7 @@ def execute_notebooks(
     try:
         for path in paths:
             t0 = time.perf_counter()
-            status, retried = "ok", ""
-            for attempt in (1, 2):
-                nb = nbformat.read(path, as_version=4)
-                client = NotebookClient(
-                    nb,
-                    timeout=timeout,
-                    kernel_name="python3",
-                    resources={"metadata": {"path": str(path.parent)}},
-                )
-                try:
-                    client.execute()
-                    status = f"ok (second try: {retried})" if retried else "ok"
-                    break
-                except (CellTimeoutError, DeadKernelError) as exc:
-                    status = _short_error(exc)
-                    if attempt == 1:
-                        retried = type(exc).__name__
-                        print(f"  {path.name}: {status}; running it again", flush=True)
-                except Exception as exc:  # noqa: BLE001 - reported per notebook
-                    status = _short_error(exc)
-                    break
+            nb, status = _execute(path, timeout)
             dt = time.perf_counter() - t0
             _tidy_streams(nb)
             nbformat.write(nb, out_dir / path.name)
@@ -134,6 +114,31 @@ def execute_notebooks(
         else:
             os.environ[SMOKE_ENV] = saved
     return results
+
+
+def _execute(path: Path, timeout: int) -> tuple[nbformat.NotebookNode, str]:
+    """Run one notebook (a second time with a fresh kernel after a cell timeout or a dead
+    kernel); returns the executed notebook and its status."""
+    retried = ""
+    for attempt in (1, 2):
+        nb = nbformat.read(path, as_version=4)
+        client = NotebookClient(
+            nb,
+            timeout=timeout,
+            kernel_name="python3",
+            resources={"metadata": {"path": str(path.parent)}},
+        )
+        try:
+            client.execute()
+            return nb, f"ok (second try: {retried})" if retried else "ok"
+        except (CellTimeoutError, DeadKernelError) as exc:
+            status = _short_error(exc)
+            if attempt == 1:
+                retried = type(exc).__name__
+                print(f"  {path.name}: {status}; running it again", flush=True)
+        except Exception as exc:  # noqa: BLE001 - reported per notebook
+            return nb, _short_error(exc)
+    return nb, status
 
 
 def _tidy_streams(nb: nbformat.NotebookNode) -> None:
