@@ -135,3 +135,13 @@ def test_chromium_follows_every_link_offline(book: Path) -> None:
         assert "42" in page  # the executed output
         # MathJax, read from the book's own copy, typeset the formula
         assert "MathJax" in page and 'class="MathJax' in page, link
+
+
+def test_a_cell_that_times_out_is_run_once_more_then_reported(tmp_path, capsys) -> None:
+    nbs = tmp_path / "nbs"
+    nbs.mkdir()
+    _notebook(nbs / "00_slow.ipynb", "00 · Slow", "import time\ntime.sleep(30)")
+    (res,) = execute_notebooks(tmp_path / "book", smoke=True, notebook_dir=nbs, timeout=2)
+    assert res[0] == "00_slow.ipynb" and res[2].startswith("CellTimeoutError"), res
+    assert "00_slow.ipynb: CellTimeoutError" in capsys.readouterr().out  # the second try
+    assert "CellTimeoutError" in (tmp_path / "book" / "index.html").read_text()
