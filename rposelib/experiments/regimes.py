@@ -436,8 +436,33 @@ def regime_study(
             "variants": list(variants),
         },
     )
-    runs = [(n, v) for n in sizes for v in variants]
-    bar = tqdm(runs, desc=f"{preset} regimes", disable=not progress)
+    models, n_pairs = _train_curve(
+        train_frames, sizes, variants, bands, source, prior, base, width, steps, seed, progress
+    )
+    for n in sizes:
+        for regime in REGIMES:
+            _score(result, regime, n, n_pairs[n], models[n], tests[regime], baseline)
+    return result
+
+
+def _train_curve(
+    train_frames: list[Frame],
+    sizes: list[int],
+    variants: Sequence[str],
+    bands: RegimeBands,
+    source: KeypointSource,
+    prior: Any,
+    base: TrainConfig,
+    width: int,
+    steps: int,
+    seed: int,
+    progress: bool,
+) -> tuple[dict[int, dict[str, PoseRegressor]], dict[int, int]]:
+    """Every variant trained on the first ``n`` training frames for every ``n`` of ``sizes``,
+    ``steps`` optimiser steps each; returns the models and the number of pairs per size."""
+    bar = tqdm(
+        [(n, v) for n in sizes for v in variants], desc="regime trainings", disable=not progress
+    )
     models: dict[int, dict[str, PoseRegressor]] = {n: {} for n in sizes}
     train_sets = {}
     for n, v in bar:
@@ -459,24 +484,33 @@ def regime_study(
             setting="regimes",
         )
         models[n][v] = train_regressor(cfg, pairs, progress=False)[0]
-    for n in sizes:
-        n_pairs = len(PairData.from_lifted_set(train_sets[n]["prior"]))
-        for regime in REGIMES:
-            sets = tests[regime]
-            tables = variant_tables(models[n], sets, baseline=baseline)
-            result.part_tables[(regime, n)] = tables
-            for label, t in tables.items():
-                key = next((v for v in models[n] if VARIANT_LABELS[v] == label), None)
-                ls = sets[VARIANTS[key]["lifting"]] if key else sets["prior"]
-                poses = None if key is None else predict_lifted_set(models[n][key], ls)
-                result.rows.append(
-                    {
-                        "regime": regime,
-                        "n_frames": n,
-                        "n_pairs": n_pairs,
-                        "method": label,
-                        "mAP": float(t.mAP),
-                        "mMPJPE": _mmpjpe(ls, poses),
-                    }
-                )
-    return result
+    n_pairs = {n: len(PairData.from_lifted_set(train_sets[n]["prior"])) for n in sizes}
+    return models, n_pairs
+
+
+def _score(
+    result: RegimeResult,
+    regime: str,
+    n: int,
+    n_pairs: int,
+    models: dict[str, PoseRegressor],
+    sets: dict[str, LiftedSet],
+    baseline: bool,
+) -> None:
+    """Add the tables and rows of one (regime, training size) cell to ``result``."""
+    tables = variant_tables(models, sets, baseline=baseline)
+    result.part_tables[(regime, n)] = tables
+    for label, t in tables.items():
+        key = next((v for v in models if VARIANT_LABELS[v] == label), None)
+        ls = sets[VARIANTS[key]["lifting"]] if key else sets["prior"]
+        poses = None if key is None else predict_lifted_set(models[key], ls)
+        result.rows.append(
+            {
+                "regime": regime,
+                "n_frames": n,
+                "n_pairs": n_pairs,
+                "method": label,
+                "mAP": float(t.mAP),
+                "mMPJPE": _mmpjpe(ls, poses),
+            }
+        )
