@@ -17,6 +17,10 @@ Under load a spinning thread steals the core its partner needs: measured on a
 1 thread's speed, and PASSIVE brought them back (``rpose bench pipeline`` and
 :mod:`rposelib.pose2d.backends`). ``OMP_WAIT_POLICY=ACTIVE`` keeps the spinning
 (and ONNX Runtime's, see :func:`spin_wait`).
+
+:data:`ENVIRONMENT_DEFAULTS`: variables a run sets unless the user did
+(:func:`set_environment_defaults`, called where a run starts, for example by
+:func:`rposelib.benchmarks.run_benchmark`; not when a module is imported).
 """
 
 from __future__ import annotations
@@ -154,6 +158,22 @@ def torch_threads_spin() -> bool:
     import torch  # already imported: the case this function is about
 
     return torch.get_num_threads() > 1
+
+
+#: Environment variables a run sets unless they are set: ``OPEN3D_DISABLE_WEB_VISUALIZER``
+#: keeps Open3D from starting its web visualiser (and printing its banner) when imported
+#: in a child process or a notebook kernel that the run starts.
+ENVIRONMENT_DEFAULTS: dict[str, str] = {"OPEN3D_DISABLE_WEB_VISUALIZER": "true"}
+
+
+def set_environment_defaults() -> None:
+    """Set each of :data:`ENVIRONMENT_DEFAULTS` that is not set (a user's value stays).
+
+    Called where a run starts (:func:`rposelib.benchmarks.run_benchmark`), so that
+    importing a module leaves the environment alone.
+    """
+    for name, value in ENVIRONMENT_DEFAULTS.items():
+        os.environ.setdefault(name, value)
 
 
 #: ``RPOSE_NUMBA=0`` turns the compiled (numba) kernels off: lifting runs its numpy

@@ -2,8 +2,9 @@
 
 * every module imports only from its own floor or below, so no import runs back up
   and no two modules import each other in a circle;
-* the inference path never imports the synthetic generator, training code,
-  experiments or the command line;
+* the inference path never imports, directly or through other modules, the metrics,
+  the synthetic generator, training code (the 2D grouping search included),
+  experiments, benchmarks or the command line;
 * imports sit at the top of a module, unless a comment beside them says why;
 * nothing imports the command line, and nothing in the package imports ``tests/``.
 """
@@ -38,23 +39,33 @@ INFERENCE = (
     "rposelib.pose2d.mpm",
     "rposelib.pose2d.rpm",
     "rposelib.pose2d.hourglass",
+    "rposelib.pose2d.backends",
     "rposelib.pose2d.grouping",
     "rposelib.pose2d.detector",
     "rposelib.pose3d.lifting",
     "rposelib.pose3d.people",
     "rposelib.pose3d.prior",
     "rposelib.pose3d.regressor",
+    "rposelib.pose3d.person_score",
+    "rposelib.pose3d.tracking",
     "rposelib.pipeline",
 )
 NOT_FOR_INFERENCE = (
+    "rposelib.metrics",
     "rposelib.synth",
     "rposelib.pose2d.train",
+    "rposelib.pose2d.tuning",
     "rposelib.pose3d.train",
+    "rposelib.pose3d.pairs",
     "rposelib.experiments",
     "rposelib.testing",
     "rposelib.benchmarks",
     "rposelib.cli",
 )
+#: (importer, imported) pairs allowed in spite of NOT_FOR_INFERENCE, each with why.
+#: ``rposelib.pipeline.evaluate_pipeline`` scores the pipeline against labelled frames; it
+#: is to move out of the inference module (issue 32), and then this entry goes.
+INFERENCE_EXCEPTIONS = {("rposelib.pipeline", "rposelib.metrics"): "evaluate_pipeline"}
 
 
 def _module_name(path: Path) -> str:
@@ -162,11 +173,48 @@ def test_no_import_circle() -> None:
             visit(m)
 
 
+def _allowed(module: str, target: str) -> bool:
+    return any(
+        module == m and (target == t or target.startswith(t + ".")) for m, t in INFERENCE_EXCEPTIONS
+    )
+
+
+def _reached(module: str) -> dict[str, str]:
+    """Every rposelib module that importing ``module`` can load -> the module that imports it."""
+    seen: dict[str, str] = {}
+    todo = [module]
+    while todo:
+        m = todo.pop()
+        for target, _, _ in _imports(MODULES[m]):
+            if target in MODULES and target not in seen and not _allowed(m, target):
+                seen[target] = m
+                todo.append(target)
+    return seen
+
+
 @pytest.mark.parametrize("module", INFERENCE)
 def test_inference_never_imports_the_generator_or_training(module: str) -> None:
     for target, node, _ in _imports(MODULES[module]):
+        if _allowed(module, target):
+            continue
         assert not target.startswith(NOT_FOR_INFERENCE), (
             f"inference module {module} imports {target} (line {node.lineno})"
+        )
+
+
+@pytest.mark.parametrize("module", INFERENCE)
+def test_inference_never_reaches_the_metrics_or_training(module: str) -> None:
+    reached = _reached(module)
+    for target, via in sorted(reached.items()):
+        assert not target.startswith(NOT_FOR_INFERENCE), (
+            f"inference module {module} loads {target} (imported by {via})"
+        )
+
+
+def test_inference_exceptions_are_still_needed() -> None:
+    for (module, target), why in INFERENCE_EXCEPTIONS.items():
+        assert any(t.startswith(target) for t, _, _ in _imports(MODULES[module])), (
+            f"{module} no longer imports {target} ({why}): drop its INFERENCE_EXCEPTIONS entry"
         )
 
 

@@ -11,9 +11,10 @@ from rposelib.checkpoints import save_checkpoint
 from rposelib.errors import CheckpointError, ShapeError
 from rposelib.frames import Frame, label_mask
 from rposelib.metrics.pose2d import evaluate_2d_frames
-from rposelib.pose2d.detector import Detector, resize_depth, tune_grouping
+from rposelib.pose2d.detector import Detector, resize_depth
 from rposelib.pose2d.models import PoseCNN, build_model, model_config
 from rposelib.pose2d.targets import make_targets, pad_people
+from rposelib.pose2d.tuning import tune_grouping
 from rposelib.skeleton import NUM_JOINTS
 from rposelib.testing.layouts import simple_frames
 

@@ -29,6 +29,7 @@ from rposelib.benchmarks import (
     synth,
     tracking,
 )
+from rposelib.config import set_environment_defaults
 from rposelib.errors import ConfigError
 
 #: Benchmark name -> module, in the order ``rpose bench`` runs them.
@@ -61,5 +62,10 @@ def load_benchmark(name: str) -> ModuleType:
 
 
 def run_benchmark(name: str, quick: bool = False) -> str:
-    """Run one benchmark's ``run(quick)`` and return its table as text."""
+    """Run one benchmark's ``run(quick)`` and return its table as text.
+
+    The run starts here, so the environment defaults are set here
+    (:func:`rposelib.config.set_environment_defaults`), not when a benchmark is imported.
+    """
+    set_environment_defaults()
     return str(load_benchmark(name).run(quick=quick))

@@ -46,8 +46,6 @@ from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import load_regressor
 from rposelib.synth.realism import reference_dir
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 __all__ = ["SIZES", "TRAIN_SUBJECTS", "finetune_detector", "run"]
 
 #: Real training frames per row (default run, --quick).

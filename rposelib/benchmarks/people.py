@@ -41,8 +41,6 @@ from rposelib.pose3d.person_score import PersonScore
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 __all__ = ["TEST_SEED", "TEST_MIX", "score_for", "run"]
 
 #: Seed of the synthetic test frames (the shipped score is fitted on seed 31).

@@ -38,8 +38,6 @@ from rposelib.pose2d.train import evaluate_detector
 from rposelib.synth import generate
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 #: Seed of the synthetic test streams.
 SEED = 777
 #: Synthetic test frames per preset (default run, --quick).

@@ -58,8 +58,6 @@ from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
 from rposelib.pose3d.regressor import VARIANT_LABELS
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 __all__ = ["UTD_STRIDE", "run"]
 
 #: Every k-th UTD-MHAD frame of subjects 3-4 (default run, --quick).

@@ -49,8 +49,6 @@ from rposelib.pipeline import default_person_score
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT
 from rposelib.synth.realism import load_reference_frames, reference_dir
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 __all__ = ["run"]
 
 #: Which real sensor group each setting's frames come from.

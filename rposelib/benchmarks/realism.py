@@ -62,8 +62,6 @@ from rposelib.synth.realism import (
     summarise,
 )
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 #: Where the real frames are looked for by default: ``../shared/real`` beside the checkout.
 DEFAULT_REAL = reference_dir()
 #: Seed of the synthetic streams measured.

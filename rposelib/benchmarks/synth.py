@@ -23,8 +23,6 @@ import time
 from rposelib.synth import PRESETS, make_frame
 from rposelib.synth.generate import parallel_frames, pool_context
 
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
-
 TARGETS = {"itop": 100.0, "panoptic": 30.0}
 
 

@@ -21,7 +21,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from collections.abc import Sequence
@@ -40,8 +39,6 @@ from rposelib.pose3d.tracking import Tracker, TrackerConfig
 from rposelib.runner import run_source
 from rposelib.synth.sequence import iter_sequence
 from rposelib.testing.realsense import write_realsense_recording
-
-os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 
 __all__ = ["SequenceRun", "sequence_run", "track_and_score", "run_speed", "run"]
 

@@ -37,7 +37,7 @@ from rposelib.datasets.shards import frames_from_spec
 from rposelib.errors import ConfigError
 from rposelib.experiments.synthetic import parse_synth_spec, synth_frames
 from rposelib.frames import Frame
-from rposelib.pose2d.detector import INPUT_SCALE_RANGE, Detector, tune_grouping
+from rposelib.pose2d.detector import INPUT_SCALE_RANGE, Detector
 from rposelib.pose2d.train import (
     Sample,
     TrainConfig,
@@ -47,6 +47,7 @@ from rposelib.pose2d.train import (
     save_samples,
     train,
 )
+from rposelib.pose2d.tuning import tune_grouping
 from rposelib.synth import iter_frames
 
 __all__ = ["synth_samples", "train_detector", "publish_detector", "PRECISIONS"]
@@ -199,7 +200,7 @@ def publish_detector(
         dst: where to write the published copy (no optimiser state).
         tune_frames: if > 0, that many fresh synthetic validation frames per preset
             (seed ``tune_seed``) pick the grouping thresholds
-            (:func:`rposelib.pose2d.detector.tune_grouping`) and whether to use the
+            (:func:`rposelib.pose2d.tuning.tune_grouping`) and whether to use the
             flip test (among ``flip_options``), by the mean of the per-preset F-scores.
         tune_seed: generator seed of the tuning frames (keep it off the test seeds).
         notes: merged into the checkpoint's ``trained_on``.
