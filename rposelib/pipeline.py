@@ -34,13 +34,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from rposelib.camera import Camera
 from rposelib.config import DATA_DIR, torch_device
 from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
-from rposelib.metrics import PartTable, frame_errors
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose2d.grouping import group
 from rposelib.pose3d.lifting import LiftOptions
@@ -52,8 +50,6 @@ from rposelib.pose3d.tracking import Tracker, TrackerConfig
 from rposelib.skeleton import NUM_JOINTS
 
 __all__ = [
-    "PipelineEvaluation",
-    "evaluate_pipeline",
     "STAGES",
     "PIPELINE_VARIANTS",
     "PIPELINE_SETTINGS",
@@ -624,85 +620,3 @@ def _timestamp(meta: dict, index: int, fps: float) -> float:
     if meta.get("timestamp_ms") is not None:
         return float(meta["timestamp_ms"]) / 1000.0
     return index / fps
-
-
-@dataclass
-class PipelineEvaluation:
-    """A pipeline run over ground-truth frames, matched and scored.
-
-    Attributes:
-        table: AP@threshold and MPJPE per joint / body part (misses count in AP).
-        report: matching counts (missed people, false detections).
-        results: the pipeline's :class:`FrameResult` per frame.
-        errors: (G, J) metres per ground-truth person (NaN rows: missed people).
-        valid: (G, J) bool, labelled ground-truth joints.
-        visible: (G, J) bool, ground-truth visibility of each joint.
-        match: (G, 2) int64 ``(frame, person row in results[frame].people)``, -1 if missed.
-        timings: summed seconds per stage over all batches.
-    """
-
-    table: object
-    report: object
-    results: list[FrameResult]
-    errors: np.ndarray
-    valid: np.ndarray
-    visible: np.ndarray
-    match: np.ndarray
-    timings: dict[str, float]
-
-
-def evaluate_pipeline(
-    pipeline: Pipeline,
-    frames: Sequence,
-    batch_size: int = 8,
-    threshold: float = 0.10,
-    gate: float = 0.5,
-    progress: bool = False,
-    desc: str | None = None,
-) -> PipelineEvaluation:
-    """Run ``pipeline`` on frames with ground truth and score it (multi-person protocol).
-
-    Args:
-        pipeline: the pipeline.
-        frames: :class:`rposelib.frames.Frame` objects (one camera per batch).
-        batch_size: frames per :meth:`Pipeline.run` call.
-        threshold: AP distance, metres.
-        gate: person-matching gate, metres.
-        progress: show a progress bar over the frames.
-        desc: the bar's label (default ``"evaluate <variant>"``).
-    """
-    results: list[FrameResult] = []
-    timings = dict.fromkeys(STAGES, 0.0)
-    bar = tqdm(
-        total=len(frames),
-        desc=desc or f"evaluate {pipeline.variant}",
-        unit="frame",
-        disable=not progress,
-        leave=False,
-    )
-    for s in range(0, len(frames), batch_size):
-        chunk = frames[s : s + batch_size]
-        results.extend(pipeline.run([f.depth for f in chunk], chunk[0].camera))
-        for k in STAGES:
-            timings[k] += pipeline.last_timings[k]
-        bar.update(len(chunk))
-    bar.close()
-    err, val, match, rep = frame_errors(
-        [r.joints3d() for r in results],
-        [f.joints3d() for f in frames],
-        [f.valid() for f in frames],
-        gate,
-    )
-    visible = (
-        np.concatenate([f.visible() for f in frames]) if frames else np.zeros((0, NUM_JOINTS), bool)
-    )
-    return PipelineEvaluation(
-        table=PartTable.from_errors(err, val, threshold),
-        report=rep,
-        results=results,
-        errors=err,
-        valid=val,
-        visible=visible,
-        match=match,
-        timings=timings,
-    )

@@ -62,10 +62,9 @@ NOT_FOR_INFERENCE = (
     "rposelib.benchmarks",
     "rposelib.cli",
 )
-#: (importer, imported) pairs allowed in spite of NOT_FOR_INFERENCE, each with why.
-#: ``rposelib.pipeline.evaluate_pipeline`` scores the pipeline against labelled frames; it
-#: is to move out of the inference module (issue 32), and then this entry goes.
-INFERENCE_EXCEPTIONS = {("rposelib.pipeline", "rposelib.metrics"): "evaluate_pipeline"}
+#: (importer, imported) pairs allowed in spite of NOT_FOR_INFERENCE, each with why (none
+#: now: scoring the pipeline, which needs the metrics, lives in rposelib.experiments.evaluation).
+INFERENCE_EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 
 def _module_name(path: Path) -> str:

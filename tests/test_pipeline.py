@@ -149,7 +149,7 @@ def test_configuration_errors(itop_frames, prior, tmp_path):
 
 
 def test_evaluate_pipeline_scores_every_ground_truth_person(panoptic_frames, prior):
-    from rposelib.pipeline import evaluate_pipeline
+    from rposelib.experiments.evaluation import evaluate_pipeline
 
     pipe = Pipeline(OracleDetector(panoptic_frames), prior, variant="lifted")
     ev = evaluate_pipeline(pipe, panoptic_frames, batch_size=2)

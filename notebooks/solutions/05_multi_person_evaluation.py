@@ -15,9 +15,10 @@ import numpy as np
 
 from rposelib.config import pick
 from rposelib.datasets.shards import load_tiny
+from rposelib.experiments.evaluation import PipelineEvaluation, evaluate_pipeline
 from rposelib.experiments.regimes import BANDS, RegimeBands, regime_study
 from rposelib.metrics import PartTable, evaluate_frames, match_people
-from rposelib.pipeline import Pipeline, PipelineEvaluation, evaluate_pipeline
+from rposelib.pipeline import Pipeline
 
 N_FRAMES = pick(32, 8)  # as the notebook's parameters
 GATE = 0.5  # metres

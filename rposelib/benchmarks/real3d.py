@@ -6,7 +6,7 @@ shipped ``data/pose2d/mpm_synth.pt`` and ``data/regressor/itop_*.pt``) this prin
 * on real UTD-MHAD frames of subjects 3 and 4 (Kinect v1, background removed,
   labels from the Kinect SDK tracker mapped to ITOP-15, see
   :mod:`rposelib.datasets.utd`): the multi-person protocol of
-  :func:`rposelib.pipeline.evaluate_pipeline` (a person the pipeline misses
+  :func:`rposelib.experiments.evaluation.evaluate_pipeline` (a person the pipeline misses
   counts as missed joints), R-Pose mAP@10cm **raw** and **offset-free** (each
   joint's mean offset between prediction and label removed,
   :func:`rposelib.metrics.pose3d.offset_free_errors`: the tracker's joint

@@ -32,10 +32,11 @@ from rposelib import skeleton as sk
 from rposelib.config import DATA_DIR
 from rposelib.datasets.utd import load_mapped_npz
 from rposelib.errors import ConfigError
+from rposelib.experiments.evaluation import evaluate_pipeline
 from rposelib.experiments.regressors import regressor_files
 from rposelib.frames import Frame
 from rposelib.metrics.pose3d import PartTable, offset_free_errors
-from rposelib.pipeline import Pipeline, default_person_score, evaluate_pipeline
+from rposelib.pipeline import Pipeline, default_person_score
 from rposelib.pose2d.detector import DEFAULT_CHECKPOINT, Detector
 from rposelib.pose3d.prior import LimbPrior
 from rposelib.pose3d.regressor import VARIANT_LABELS, load_regressor
