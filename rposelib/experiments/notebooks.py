@@ -21,7 +21,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbconvert.preprocessors.coalescestreams import CoalesceStreamsPreprocessor
 
-from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV
+from rposelib.config import BUILD_DIR, REPO_ROOT, SMOKE_ENV, set_environment_defaults
 from rposelib.errors import ConfigError
 from rposelib.experiments.book import copy_mathjax, notebook_html, record_runs, write_index
 
@@ -88,7 +88,7 @@ def execute_notebooks(
     copy_mathjax(out_dir)
     saved = os.environ.get(SMOKE_ENV)
     os.environ[SMOKE_ENV] = "1" if smoke else "0"
-    os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
+    set_environment_defaults()  # the kernels inherit them (Open3D quiet)
     os.environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     results = []
     try:
