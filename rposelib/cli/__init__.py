@@ -1,7 +1,10 @@
 """The ``rpose`` command.
 
-One module per sub-command, each with ``register(subparsers)``: it adds its
-parser with ``set_defaults(func=...)``, and ``func(args)`` parses nothing more,
+One module per sub-command, listed in :data:`rposelib.cli.commands.COMMANDS`
+(name -> module and help line) and imported only when its command is chosen.
+Each has ``add_arguments(parser)``, which fills its parser and sets
+``set_defaults(func=...)``, and ``register(subparsers)``, which adds it to any
+other parser; ``func(args)`` imports the library it needs, parses nothing more,
 calls library functions and returns the exit status. A library error
 (:class:`rposelib.errors.RposeError`) is printed as one line, not a traceback, and
 exits 1; a usage error (an argument that fails its check in :mod:`rposelib.cli.args`)
@@ -14,41 +17,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from rposelib.cli import (
-    bench,
-    evaluate,
-    export,
-    generate,
-    inspect,
-    notebooks,
-    person_score,
-    prior,
-    publish2d,
-    reproduce,
-    run,
-    ship_regressors,
-    train2d,
-    train3d,
-)
+from rposelib.cli.commands import COMMANDS, LazySubcommands, add_command
 from rposelib.errors import RposeError
 
-#: Sub-command modules, in the order ``rpose --help`` lists them.
-COMMANDS = (
-    run,
-    generate,
-    inspect,
-    train2d,
-    publish2d,
-    prior,
-    train3d,
-    evaluate,
-    person_score,
-    ship_regressors,
-    reproduce,
-    notebooks,
-    export,
-    bench,
-)
+__all__ = ["COMMANDS", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,9 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rpose",
         description="Residual Pose: depth-based multi-person 3D human pose estimation.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in COMMANDS:
-        module.register(sub)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", action=LazySubcommands)
+    for name in COMMANDS:
+        add_command(sub, name)  # filled by its module when the command is chosen
     return parser
 
 

@@ -25,15 +25,9 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from rposelib.cli.choices import SYNTH_PRESETS
 from rposelib.config import BUILD_DIR, torch_device
-from rposelib.datasets.shards import (
-    SPEC_FILTERS,
-    TINY_DATASETS,
-    make_if_tiny_folder,
-    missing_tiny_folder,
-)
 from rposelib.errors import ConfigError, RposeError
-from rposelib.synth.scene import PRESETS, get_preset
 
 __all__ = [
     "int_in",
@@ -170,6 +164,9 @@ def int_list(lo: int = 1, hi: int = MAX_COUNT) -> Callable[[str], tuple[int, ...
 # -- input paths -----------------------------------------------------------------------------
 def existing_path(text: str) -> Path:
     """A file or folder that exists (a tiny set's folder ``data/synth/<name>`` is made first)."""
+    # here, not at the top: the shard reader imports torch, which a parser must not pay for
+    from rposelib.datasets.shards import make_if_tiny_folder
+
     p = Path(nonempty(text)).expanduser()
     make_if_tiny_folder(p)  # generated from its recipe (data/synth/tiny.json)
     if not p.exists():
@@ -206,6 +203,9 @@ def existing_path_or_glob(text: str) -> str:
 def frame_spec(text: str) -> str:
     """A frame source of :func:`rposelib.datasets.shards.frames_from_spec`: an existing path
     or a tiny set's name, with optional filters ``#subjects=1,2&frames=N``; returned as given."""
+    # here, not at the top: the shard reader imports torch, which a parser must not pay for
+    from rposelib.datasets.shards import SPEC_FILTERS, TINY_DATASETS, missing_tiny_folder
+
     text = nonempty(text)
     base, sep, rest = text.partition("#")
     if sep:
@@ -231,6 +231,9 @@ def synth_spec(text: str) -> str:
     """Synthetic frames made on the fly, ``PRESET:N[,PRESET:N...]`` (e.g. ``itop:4000``,
     ``panoptic_v2@itop:500``: any name :func:`~rposelib.synth.scene.get_preset` knows);
     returned as given."""
+    # here, not at the top: the synthetic world (open3d, plotly) is too heavy for a parser
+    from rposelib.synth.scene import PRESETS, get_preset
+
     parts = [part.strip() for part in nonempty(text).split(",") if part.strip()]
     for part in parts:
         preset, colon, n = part.partition(":")
@@ -325,7 +328,7 @@ def add_data_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--preset",
         default="itop",
-        choices=sorted(PRESETS),
+        choices=SYNTH_PRESETS,
         help="synthetic preset of the frames (itop_v2 / panoptic_v2: the realistic world)",
     )
     p.add_argument("--seed", type=seed, default=0, help="seed of data and training")

@@ -17,10 +17,13 @@ from rposelib.cli.args import (
     output_file,
     positive_int,
 )
-from rposelib.experiments.regressors import evaluate_regressors
+from rposelib.cli.commands import add_command
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    # here, not at the top: the experiments import torch and the synthetic world
+    from rposelib.experiments.regressors import evaluate_regressors
+
     text = evaluate_regressors(
         checkpoints=args.checkpoints,
         setting=args.setting,
@@ -41,7 +44,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose evaluate``."""
-    e = sub.add_parser("evaluate", help="print the Table 2 analogue (AP@10cm, MPJPE per part)")
+    add_arguments(add_command(sub, "evaluate"))
+
+
+def add_arguments(e: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose evaluate``."""
     e.add_argument(
         "--checkpoints",
         type=existing_dir,

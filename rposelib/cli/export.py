@@ -12,10 +12,13 @@ from __future__ import annotations
 import argparse
 
 from rposelib.cli.args import existing_file, output_file
-from rposelib.pose2d.detector import Detector
+from rposelib.cli.commands import add_command
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    # here, not at the top: the detector imports torch
+    from rposelib.pose2d.detector import Detector
+
     det = Detector.from_checkpoint(args.detector, backend="eager")
     res = det.export_onnx(args.onnx)
     check = (
@@ -29,7 +32,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose export``."""
-    p = sub.add_parser("export", help="export the 2D CNN to ONNX")
+    add_arguments(add_command(sub, "export"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose export``."""
     p.add_argument(
         "--onnx", required=True, type=output_file, metavar="OUT.onnx", help="the ONNX file to write"
     )

@@ -32,37 +32,29 @@ import os
 import sys
 import time
 
-import numpy as np
-from tqdm import tqdm
-
 from rposelib.cli.args import add_workers_argument, float_in, int_in, output_dir, positive_int
 from rposelib.cli.args import seed as seed_arg
-from rposelib.datasets.shards import (
-    TINY_DATASETS,
-    make_tiny,
-    refresh_tiny_recipe,
-    shard_progress,
-    write_shards,
-)
+from rposelib.cli.choices import SEQUENCE_PRESETS, SYNTH_PRESETS, TINY_DATASETS
+from rposelib.cli.commands import add_command
 from rposelib.errors import ValueRangeError
-from rposelib.synth.generate import check_generate_args, parallel_frames, pool_context
-from rposelib.synth.scene import PRESETS
-from rposelib.synth.sequence import SEQUENCE_PRESETS, check_sequence_args, iter_sequence
 
-__all__ = ["register", "run_generate", "parallel_frames"]
+__all__ = ["add_arguments", "register", "run_generate"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``generate`` sub-command."""
-    p = subparsers.add_parser(
-        "generate",
-        help="generate synthetic depth frames of people into shards",
-        description="Render synthetic depth frames (rposelib.synth) and write them as "
-        "rposelib-shard-v1 .npz files (rposelib.datasets.shards).",
+    add_arguments(add_command(subparsers, "generate"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose generate``."""
+    p.description = (
+        "Render synthetic depth frames (rposelib.synth) and write them as "
+        "rposelib-shard-v1 .npz files (rposelib.datasets.shards)."
     )
     p.add_argument(
         "--preset",
-        choices=sorted(PRESETS),
+        choices=SYNTH_PRESETS,
         help="scene preset: itop, panoptic (the first world, what the shipped models were "
         "trained on) or itop_v2, panoptic_v2 (the realistic world)",
     )
@@ -131,6 +123,9 @@ def _fps(text: str) -> float:
 
 
 def _run_tiny(args: argparse.Namespace) -> int:
+    # here, not at the top: the shard writer and the generator import torch and the world
+    from rposelib.datasets.shards import make_tiny, refresh_tiny_recipe
+
     names = list(args.tiny) or list(TINY_DATASETS)
     clash = [f"--{k}" for k in ("preset", "frames", "out") if getattr(args, k, None) is not None]
     if clash:
@@ -147,6 +142,13 @@ def _run_tiny(args: argparse.Namespace) -> int:
 
 def run_generate(args: argparse.Namespace) -> int:
     """Run ``rpose generate``; returns the exit status."""
+    # here, not at the top: the shard writer and the generator import torch and the world
+    import numpy as np
+    from tqdm import tqdm  # the progress bar, needed once frames are made
+
+    from rposelib.datasets.shards import shard_progress, write_shards  # torch
+    from rposelib.synth.generate import check_generate_args, parallel_frames, pool_context  # world
+    from rposelib.synth.sequence import check_sequence_args, iter_sequence  # the world
 
     if getattr(args, "tiny", None) is not None:
         return _run_tiny(args)

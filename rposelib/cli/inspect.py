@@ -6,24 +6,23 @@ The work is :func:`rposelib.datasets.inspect.inspect_path`; see its module for t
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from rposelib.cli.args import existing_path, int_list, positive_int
-from rposelib.datasets.inspect import format_summary, inspect_path
+from rposelib.cli.commands import add_command
 
 
-def register(subparsers: Any) -> None:
-    """Add ``rpose inspect`` to the CLI."""
-    p = subparsers.add_parser(
-        "inspect",
-        help="summarise a dataset (ITOP, CMU Panoptic Kinect, UTD-MHAD, depth file, RealSense "
-        "recording, shards)",
-        description=(
-            "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
-            "Panoptic sequence folder, a UTD-MHAD folder or aA_sS_tT_{depth,skeleton}.mat "
-            "file, a depth file (.npy/.npz/.mat/.png/depthdata.dat), a RealSense recording "
-            "(.db3/.bag) or a synthetic shard folder."
-        ),
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose inspect``."""
+    add_arguments(add_command(sub, "inspect"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose inspect``."""
+    p.description = (
+        "Print frames, people, valid joints and the depth range of an ITOP h5 pair, a "
+        "Panoptic sequence folder, a UTD-MHAD folder or aA_sS_tT_{depth,skeleton}.mat "
+        "file, a depth file (.npy/.npz/.mat/.png/depthdata.dat), a RealSense recording "
+        "(.db3/.bag) or a synthetic shard folder."
     )
     p.add_argument("path", type=existing_path, help="file or folder")
     p.add_argument(
@@ -55,6 +54,9 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    # here, not at the top: the readers import torch
+    from rposelib.datasets.inspect import format_summary, inspect_path
+
     summary = inspect_path(
         args.path,
         camera=args.camera,

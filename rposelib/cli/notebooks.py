@@ -6,12 +6,15 @@ import argparse
 from pathlib import Path
 
 from rposelib.cli.args import nonempty, output_dir
+from rposelib.cli.commands import add_command
 from rposelib.config import BUILD_DIR
-from rposelib.experiments.notebooks import NOTEBOOK_DIR, execute_notebooks
 
 
 def _prefix(text: str) -> str:
     """A prefix of at least one notebook's name in ``notebooks/`` (argparse type)."""
+    # here, not at the top: the notebook runner imports nbformat (seconds)
+    from rposelib.experiments.notebooks import NOTEBOOK_DIR
+
     text = nonempty(text)
     names = sorted(p.name for p in NOTEBOOK_DIR.glob("*.ipynb"))
     if not any(n.startswith(text) for n in names):
@@ -22,6 +25,9 @@ def _prefix(text: str) -> str:
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    # here, not at the top: the notebook runner imports nbformat (seconds)
+    from rposelib.experiments.notebooks import execute_notebooks
+
     print(f"executing notebooks into {args.out} ({'smoke' if args.smoke else 'default'} mode)")
     res = execute_notebooks(Path(args.out), smoke=args.smoke, only=args.only)
     failed = [r for r in res if not r[2].startswith("ok")]
@@ -30,7 +36,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose notebooks``."""
-    p = sub.add_parser("notebooks", help="execute the notebooks into build/notebooks")
+    add_arguments(add_command(sub, "notebooks"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose notebooks``."""
     p.add_argument(
         "--out", type=output_dir, default=str(BUILD_DIR / "notebooks"), help="output folder"
     )

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 
 from rposelib.cli.args import existing_file, float_in, output_file, seed
+from rposelib.cli.commands import add_command
 from rposelib.experiments.person_score import DEFAULT_PATH, fit_person_score
 from rposelib.pose3d.person_score import FEATURE_NAMES
 
@@ -40,12 +41,13 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose person-score``."""
-    p = sub.add_parser(
-        "person-score",
-        help="fit the person score (false-person rejection) for a 2D detector",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    add_arguments(add_command(sub, "person-score"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose person-score``."""
+    p.description = __doc__
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument(
         "--detector",
         nargs="*",

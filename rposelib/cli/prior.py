@@ -10,11 +10,14 @@ from __future__ import annotations
 import argparse
 
 from rposelib.cli.args import output_file, positive_int, seed
-from rposelib.experiments.synthetic import fit_synthetic
+from rposelib.cli.commands import add_command
 from rposelib.pose3d.prior import DEFAULT_PRIOR_PATH
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    # here, not at the top: the synthetic world (open3d, plotly) is too heavy for a parser
+    from rposelib.experiments.synthetic import fit_synthetic
+
     prior = fit_synthetic(args.preset, args.frames, args.seed, mirror=not args.no_mirror)
     path = prior.save(args.out)
     print(f"wrote {path} ({path.stat().st_size} bytes) from {prior.provenance['num_poses']} poses")
@@ -25,7 +28,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose prior``."""
-    p = sub.add_parser("prior", help="fit the limb prior on synthetic training poses")
+    add_arguments(add_command(sub, "prior"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose prior``."""
     p.add_argument("--preset", default="itop", choices=("itop", "panoptic"))
     p.add_argument("--frames", type=positive_int, default=2000, help="synthetic frames to fit on")
     p.add_argument("--seed", type=seed, default=7001)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from rposelib.cli.args import existing_file, float_in, nonnegative_int, output_file, seed
+from rposelib.cli.commands import add_command
 from rposelib.errors import RposeError
 from rposelib.experiments.detectors import PRECISIONS, publish_detector
 from rposelib.pose2d.detector import INPUT_SCALE_RANGE
@@ -45,7 +46,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose publish2d``."""
-    p = sub.add_parser("publish2d", help="publish a trained 2D CNN (model only, tuned grouping)")
+    add_arguments(add_command(sub, "publish2d"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose publish2d``."""
     p.add_argument("src", type=existing_file, help="checkpoint written by rpose train2d")
     p.add_argument("dst", type=output_file, help="the published copy to write")
     p.add_argument(

@@ -18,6 +18,7 @@ from rposelib.cli.args import (
     positive_int,
     seed,
 )
+from rposelib.cli.commands import add_command
 from rposelib.config import BUILD_DIR
 from rposelib.experiments.study import SETTINGS, StudyOptions, run_study
 
@@ -92,9 +93,10 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose reproduce``."""
-    r = sub.add_parser(
-        "reproduce",
-        help="the main job: data, 2D detector, lifting, regressors, Table 1/2 analogues, report",
-    )
+    add_arguments(add_command(sub, "reproduce"))
+
+
+def add_arguments(r: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose reproduce``."""
     _add_arguments(r)
     r.set_defaults(func=_cmd)

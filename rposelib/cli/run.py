@@ -27,18 +27,19 @@ from rposelib.cli.args import (
     positive_float,
     positive_int,
 )
-from rposelib.datasets.sources import open_source, parse_camera
+from rposelib.cli.choices import CNN_BACKENDS, PIPELINE_SETTINGS, PIPELINE_VARIANTS, RUN_OUTPUTS
+from rposelib.cli.commands import add_command
 from rposelib.errors import RposeError
-from rposelib.pipeline import PIPELINE_SETTINGS, PIPELINE_VARIANTS, Pipeline
-from rposelib.pose2d.backends import BACKENDS
 from rposelib.pose3d.tracking import OneEuroParams, TrackerConfig
-from rposelib.runner import OUTPUTS, default_setting, run_source
 
-__all__ = ["register", "run_run"]
+__all__ = ["add_arguments", "register", "run_run"]
 
 
 def _camera(text: str) -> str:
     """A ``--camera`` value that :func:`~rposelib.datasets.sources.parse_camera` accepts."""
+    # here, not at the top: the readers import torch, which `rpose run --help` must not pay for
+    from rposelib.datasets.sources import parse_camera
+
     try:
         parse_camera(text)
     except RposeError as exc:
@@ -48,14 +49,17 @@ def _camera(text: str) -> str:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``run`` sub-command."""
-    p = subparsers.add_parser(
-        "run",
-        help="find and track people in your own depth frames, recordings or a live RealSense",
-        description="Run the whole pipeline (2D CNN, lifting, limb prior, regressor) with "
+    add_arguments(add_command(subparsers, "run"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose run``."""
+    p.description = (
+        "Run the whole pipeline (2D CNN, lifting, limb prior, regressor) with "
         "tracking over a depth file, a folder or glob of them (.npy .npz .mat 16-bit .png), an "
         "ITOP *_depth_map.h5, a CMU Panoptic sequence folder, a RealSense recording "
         "(.db3/.bag) or a live RealSense camera, and write JSON Lines, CSV, an overlay video "
-        "and a 3D HTML browser.",
+        "and a 3D HTML browser."
     )
     p.add_argument(
         "input",
@@ -106,7 +110,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--backend",
-        choices=("auto", *BACKENDS),
+        choices=("auto", *CNN_BACKENDS),
         default="auto",
         help="how the 2D CNN runs (default auto: the fastest installed, ONNX Runtime first)",
     )
@@ -132,7 +136,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=TrackerConfig().max_misses,
         help="frames a track may be unseen before it ends",
     )
-    for name in OUTPUTS:
+    for name in RUN_OUTPUTS:
         p.add_argument(f"--no-{name}", action="store_true", help=f"do not write the {name} output")
     p.add_argument(
         "--html-frames", type=positive_int, default=60, help="most frames in the 3D browser"
@@ -144,6 +148,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_run(args: argparse.Namespace) -> int:
     """Run ``rpose run``; returns the exit status."""
+    # here, not at the top: the pipeline, readers and writers import torch and the viewers
+    from rposelib.datasets.sources import open_source
+    from rposelib.pipeline import Pipeline  # the models (torch)
+    from rposelib.runner import OUTPUTS, default_setting, run_source  # video, 3D browser
+
     logging.basicConfig(level=logging.INFO, format="rpose run: %(message)s")
     source = open_source(
         args.input,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rposelib.cli.args import existing_dir, name, output_dir
+from rposelib.cli.commands import add_command
 from rposelib.experiments.regressors import DEFAULT_OUT, SHIP_PRECISIONS, ship_regressors
 from rposelib.pose3d.regressor import SHIPPED_DIR
 
@@ -16,7 +17,11 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose ship-regressors``."""
-    s = sub.add_parser("ship-regressors", help="copy slim int8 regressor checkpoints to data/")
+    add_arguments(add_command(sub, "ship-regressors"))
+
+
+def add_arguments(s: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose ship-regressors``."""
     s.add_argument(
         "--src", type=existing_dir, default=str(DEFAULT_OUT), help="folder of trained regressors"
     )

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any
 
 from rposelib.cli.args import (
     add_workers_argument,
@@ -33,12 +32,13 @@ from rposelib.cli.args import (
     seed,
     synth_spec,
 )
+from rposelib.cli.commands import add_command
 from rposelib.experiments.detectors import train_detector
 from rposelib.pose2d.augment import AugmentParams
 from rposelib.pose2d.detector import INPUT_SCALE_RANGE
 from rposelib.pose2d.train import TrainConfig
 
-__all__ = ["register"]
+__all__ = ["add_arguments", "register"]
 
 
 #: Largest training canvas side, pixels (a 640x480 frame at the largest input scale fits).
@@ -100,14 +100,15 @@ def _cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers: Any) -> None:
-    """Add ``train2d`` to the ``rpose`` sub-commands."""
-    p = subparsers.add_parser(
-        "train2d",
-        help="train a 2D pose CNN (MPM / RPM / HG) on synthetic or real depth frames",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``rpose train2d``."""
+    add_arguments(add_command(sub, "train2d"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose train2d``."""
+    p.description = __doc__
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--arch", choices=("mpm", "rpm", "hg"), default="mpm")
     p.add_argument(
         "--data", nargs="*", type=frame_spec, default=[], help="shard folders or tiny-set names"

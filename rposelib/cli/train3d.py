@@ -38,6 +38,7 @@ from rposelib.cli.args import (
     positive_float,
     positive_int,
 )
+from rposelib.cli.commands import add_command
 from rposelib.errors import ConfigError, RposeError
 from rposelib.experiments.regressors import (
     DEFAULT_OUT,
@@ -49,7 +50,7 @@ from rposelib.pose3d.lifting import MAX_LIFT_METRES, LiftOptions
 from rposelib.pose3d.regressor import CONFIG_RANGES, VARIANTS
 from rposelib.synth.scene import PRESETS, get_preset
 
-__all__ = ["register", "max_gap_arg"]
+__all__ = ["add_arguments", "register", "max_gap_arg"]
 
 
 def max_gap_arg(text: str) -> LiftOptions:
@@ -145,12 +146,13 @@ def _mix_item(text: str) -> tuple[str, int]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``rpose train3d``."""
-    p = sub.add_parser(
-        "train3d",
-        help="train the 3D regressors (R-Pose, R-Pose*, R-Pose-, C-Reg)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    add_arguments(add_command(sub, "train3d"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Fill the parser of ``rpose train3d``."""
+    p.description = __doc__
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument(
         "--variant",
         nargs="+",
