@@ -62,16 +62,19 @@ of the returned signal at every pixel. What follows from that:
    in a concave crease;
 4. *range*: readings fade out with the signal and stop at ``max_range_m``.
 
-Every parameter of every device is in :data:`DEVICES`, with its physical
-meaning and source in the class docstrings; ``jitter`` gives, per device, the
-range within which :meth:`StructuredLight.jittered` / :meth:`TimeOfFlight.jittered`
-draw a frame's parameters (unit-to-unit and scene-to-scene variation).
+Both derive from :class:`DepthDevice`, which holds what they share: the
+checks of ``apply``, its opening and its range cut; each device writes only
+its physics. Every parameter of every device is in :data:`DEVICES`, with its
+physical meaning and source in the class docstrings; ``jitter`` gives, per
+device, the range within which :meth:`DepthDevice.jittered` draws a frame's
+parameters (unit-to-unit and scene-to-scene variation).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 from statistics import NormalDist
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -81,6 +84,7 @@ from rposelib.errors import ConfigError, ShapeError, ValueRangeError, describe_a
 from rposelib.synth.sensor import quantize_mm
 
 __all__ = [
+    "DepthDevice",
     "StructuredLight",
     "TimeOfFlight",
     "DEVICES",
@@ -276,9 +280,89 @@ def _check_jitter(dev) -> None:
             raise ConfigError(f"{dev.name}: bad jitter entry {item!r} (need (field, lo, hi))")
 
 
+# --------------------------------------------------------------------------- the base device
+_D = TypeVar("_D", bound="DepthDevice")
+
+
+class DepthDevice:
+    """What every depth device shares: the checks, the opening and the close of ``apply``.
+
+    A device is a frozen dataclass deriving from this class, with at least the
+    fields ``name``, ``min_range_m``, ``max_range_m`` and ``jitter`` (see
+    :class:`StructuredLight`, :class:`TimeOfFlight`); it writes only its
+    physics, :meth:`_measure`. :meth:`apply` checks the inputs, hands the
+    float32 depth, its hit mask and the reflectance to :meth:`_measure`, then
+    drops the readings outside ``[min_range_m, max_range_m]`` and rounds to
+    whole millimetres.
+    """
+
+    name: str
+    min_range_m: float
+    max_range_m: float
+    jitter: tuple[tuple[str, float, float], ...]
+
+    def jittered(self: _D, rng: np.random.Generator) -> _D:
+        """This device with its ``jitter`` parameters drawn for one frame (uniform in range)."""
+        return _jitter(self, rng)
+
+    def apply(
+        self,
+        clean: np.ndarray,
+        rng: np.random.Generator,
+        camera: Camera,
+        reflectance: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """What this camera reports for a scene.
+
+        Args:
+            clean: (H, W) float32 metres, the ray-cast depth, 0 = nothing hit.
+            rng: the frame's random generator (the result depends only on its state).
+            camera: intrinsics of ``clean`` (its shape must match).
+            reflectance: (H, W) float in [0, 1], near-infrared albedo of the
+                surface at each pixel; None = 0.5 everywhere.
+
+        Returns:
+            (H, W) float32 metres, whole millimetres, 0 = no reading.
+
+        Raises:
+            ShapeError: wrong shape or dtype of ``clean`` or ``reflectance``.
+            ValueRangeError: NaN/inf/negative ``clean``, reflectance outside [0, 1].
+        """
+        z, refl = _check_inputs(f"{self.name}.apply", clean, rng, camera, reflectance)
+        zn, valid = self._measure(z, z > 0, refl, rng, camera)
+        # the range the firmware reports
+        valid &= zn >= _F32(self.min_range_m)
+        valid &= zn <= _F32(self.max_range_m)
+        zn *= valid
+        return quantize_mm(zn)
+
+    def _measure(
+        self,
+        z: np.ndarray,
+        hit: np.ndarray,
+        refl: np.ndarray | None,
+        rng: np.random.Generator,
+        camera: Camera,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The device's physics: its depth before the range cut, and where it reads.
+
+        Args:
+            z: (H, W) float32 metres, the checked clean depth, 0 = nothing hit.
+            hit: (H, W) bool, ``z > 0``.
+            refl: (H, W) float32 in [0, 1], or None (0.5 everywhere).
+            rng: the frame's random generator.
+            camera: intrinsics of ``z``.
+
+        Returns:
+            zn: (H, W) float32 metres (may be overwritten by :meth:`apply`);
+            valid: (H, W) bool, False where the device gives no reading.
+        """
+        raise NotImplementedError(f"{type(self).__name__} must define _measure")
+
+
 # --------------------------------------------------------------------------- structured light
 @dataclass(frozen=True)
-class StructuredLight:
+class StructuredLight(DepthDevice):
     """A PrimeSense-type structured-light depth camera (Asus Xtion, Kinect v1).
 
     Lengths in metres, ``*_px`` in pixels of the output image unless said
@@ -357,10 +441,6 @@ class StructuredLight:
             raise ConfigError(f"{self.name}: need 0 < min_range_m < max_range_m, baseline_m > 0")
         _check_jitter(self)
 
-    def jittered(self, rng: np.random.Generator) -> StructuredLight:
-        """This device with its ``jitter`` parameters drawn for one frame (uniform in range)."""
-        return _jitter(self, rng)
-
     def shadow(self, clean: np.ndarray, camera: Camera) -> np.ndarray:
         """(H, W) bool: pixels the projector cannot see (occluded in the same row).
 
@@ -399,32 +479,12 @@ class StructuredLight:
         sh &= disp > 0
         return sh
 
-    def apply(
-        self,
-        clean: np.ndarray,
-        rng: np.random.Generator,
-        camera: Camera,
-        reflectance: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """What this camera reports for a scene.
+    def _measure(self, z, hit, refl, rng, camera) -> tuple[np.ndarray, np.ndarray]:
+        """Shadow, block matching, dropouts, disparity noise and steps, dead columns.
 
-        Args:
-            clean: (H, W) float32 metres, the ray-cast depth, 0 = nothing hit.
-            rng: the frame's random generator (the result depends only on its state).
-            camera: intrinsics of ``clean`` (its shape must match).
-            reflectance: (H, W) float in [0, 1], near-infrared albedo of the
-                surface at each pixel; None = 0.5 everywhere.
-
-        Returns:
-            (H, W) float32 metres, whole millimetres, 0 = no reading.
-
-        Raises:
-            ShapeError: wrong shape or dtype of ``clean`` or ``reflectance``.
-            ValueRangeError: NaN/inf/negative ``clean``, reflectance outside [0, 1].
+        Arguments and returns as in :meth:`DepthDevice._measure`.
         """
-        z, refl = _check_inputs(f"{self.name}.apply", clean, rng, camera, reflectance)
         H, W = z.shape
-        hit = z > 0
         bf = _F32(self.baseline_m * camera.fx)  # output-pixel disparity = bf / z
         disp = np.maximum(z, _F32(1e-3))
         np.divide(bf, disp, out=disp)
@@ -485,20 +545,17 @@ class StructuredLight:
         np.rint(steps, out=steps)
         np.maximum(steps, _F32(1.0), out=steps)
         zn = np.divide(bf * q, steps, out=steps)
-        # 5. range and dead border columns
-        valid &= zn >= _F32(self.min_range_m)
-        valid &= zn <= _F32(self.max_range_m)
+        # 5. dead border columns (the range: DepthDevice.apply)
         if self.dead_cols_left:
             valid[:, : self.dead_cols_left] = False
         if self.dead_cols_right:
             valid[:, W - self.dead_cols_right :] = False
-        zn *= valid
-        return quantize_mm(zn)
+        return zn, valid
 
 
 # --------------------------------------------------------------------------- time of flight
 @dataclass(frozen=True)
-class TimeOfFlight:
+class TimeOfFlight(DepthDevice):
     """A continuous-wave time-of-flight depth camera (Kinect v2).
 
     Lengths in metres, ``*_px`` in output pixels. Sources: the noise and range
@@ -573,10 +630,6 @@ class TimeOfFlight:
             raise ConfigError(f"{self.name}: need 0 < min_range_m < max_range_m")
         _check_jitter(self)
 
-    def jittered(self, rng: np.random.Generator) -> TimeOfFlight:
-        """This device with its ``jitter`` parameters drawn for one frame (uniform in range)."""
-        return _jitter(self, rng)
-
     def _log_illumination(self, camera: Camera, stride: int = 1) -> np.ndarray:
         """Minus the log of the relative illumination at every ``stride``-th pixel (float32)."""
         key = (camera, stride, self.illum_radius, self.illum_exponent)
@@ -631,34 +684,14 @@ class TimeOfFlight:
         num[near_jump] = 0.0
         return num
 
-    def apply(
-        self,
-        clean: np.ndarray,
-        rng: np.random.Generator,
-        camera: Camera,
-        reflectance: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """What this camera reports for a scene.
+    def _measure(self, z, hit, refl, rng, camera) -> tuple[np.ndarray, np.ndarray]:
+        """Mixed pixels and the flying-pixel filter, signal and speckle, noise, multipath.
 
-        Args:
-            clean: (H, W) float32 metres, the ray-cast depth, 0 = nothing hit.
-            rng: the frame's random generator (the result depends only on its state).
-            camera: intrinsics of ``clean`` (its shape must match).
-            reflectance: (H, W) float in [0, 1], near-infrared albedo of the
-                surface at each pixel; None = 0.5 everywhere.
-
-        Returns:
-            (H, W) float32 metres, whole millimetres, 0 = no reading.
-
-        Raises:
-            ShapeError: wrong shape or dtype of ``clean`` or ``reflectance``.
-            ValueRangeError: NaN/inf/negative ``clean``, reflectance outside [0, 1].
+        Arguments and returns as in :meth:`DepthDevice._measure`.
         """
-        z, refl = _check_inputs(f"{self.name}.apply", clean, rng, camera, reflectance)
         H, W = z.shape
         # (large temporaries are reused through ``out=``: fresh pages cost more
         # than the arithmetic on them)
-        hit = z > 0
         zf = z.copy()  # nothing hit: far away (100 m)
         np.copyto(zf, _F32(100.0), where=~hit)
         # 1. depth jumps: mixed pixels, then the on-board flying-pixel filter
@@ -720,12 +753,7 @@ class TimeOfFlight:
         noise += zm
         excess *= _F32(self.multipath_gain)
         noise += excess
-        zn = noise
-        # 4. range
-        valid &= zn >= _F32(self.min_range_m)
-        valid &= zn <= _F32(self.max_range_m)
-        zn *= valid
-        return quantize_mm(zn)
+        return noise, valid  # (4. the range: DepthDevice.apply)
 
 
 # --------------------------------------------------------------------------- the devices
@@ -794,14 +822,14 @@ KINECT_V2_PANOPTIC = TimeOfFlight(
     ),
 )
 
-DEVICES: dict[str, StructuredLight | TimeOfFlight] = {
+DEVICES: dict[str, DepthDevice] = {
     "xtion": XTION_ITOP,
     "kinect_v1": KINECT_V1_UTD,
     "kinect_v2": KINECT_V2_PANOPTIC,
 }
 
 
-def get_device(name: str) -> StructuredLight | TimeOfFlight:
+def get_device(name: str) -> DepthDevice:
     """The device model called ``name`` (a key of :data:`DEVICES`).
 
     Raises:

@@ -96,37 +96,47 @@ def render_background(
         R = np.asarray(rotation, dtype=np.float64)
         C = np.asarray(cam_pos, dtype=np.float64)
         for lo, hi in np.asarray(boxes, dtype=np.float64):
-            window = _box_window(camera, lo, hi, R, C)
+            window = _box_window_points(camera, _box_corners(lo, hi), R, C)
             if window is None:
                 continue
             v0, v1, u0, u1 = window
             dr = d[v0:v1, u0:u1] @ R.astype(np.float32)  # room-frame directions
-            dr[np.abs(dr) < 1e-9] = 1e-9
-            inv = np.float32(1.0) / dr
-            tn = tf = None
-            for k in range(3):
-                t1 = np.float32(lo[k] - C[k]) * inv[..., k]
-                t2 = np.float32(hi[k] - C[k]) * inv[..., k]
-                near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-                tn = near if tn is None else np.maximum(tn, near)
-                tf = far if tf is None else np.minimum(tf, far)
-            hit = (tn <= tf) & (tn > 0)
             sub = out[v0:v1, u0:u1]
-            np.minimum(sub, np.where(hit, tn, np.float32(np.inf)), out=sub)
+            np.minimum(sub, _ray_box(dr, C, lo, hi), out=sub)
     return out
 
 
-def _box_window(camera: Camera, lo, hi, R, C) -> tuple[int, int, int, int] | None:
-    corners = np.array(
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(8, 3) float64 corners of the axis-aligned box ``lo``-``hi``, x-major (x, then y, then z)."""
+    return np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    pc = (corners - C) @ R.T
-    if np.all(pc[:, 2] <= 0):
-        return None
-    if np.any(pc[:, 2] <= 0.05):
-        return 0, camera.height, 0, camera.width
-    uv = pc[:, :2] / pc[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-    return _window(camera, uv)
+
+
+def _ray_box(dirs: np.ndarray, origin: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Ray parameter of the entry into an axis-aligned box (slab test), ``inf`` where missed.
+
+    Args:
+        dirs: (..., 3) float32 ray directions in the box's frame (overwritten:
+            components under 1e-9 in size become 1e-9).
+        origin: (3,) the rays' common origin in the box's frame.
+        lo, hi: (3,) float64 low and high corners of the box.
+
+    Returns:
+        (...) float32 ``t`` of the nearest entry in front of the origin (``t > 0``),
+        ``inf`` where the ray misses the box or starts inside it.
+    """
+    dirs[np.abs(dirs) < 1e-9] = 1e-9
+    inv = np.float32(1.0) / dirs
+    tn = tf = None
+    for k in range(3):
+        t1 = np.float32(lo[k] - origin[k]) * inv[..., k]
+        t2 = np.float32(hi[k] - origin[k]) * inv[..., k]
+        near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+        tn = near if tn is None else np.maximum(tn, near)
+        tf = far if tf is None else np.minimum(tf, far)
+    hit = (tn <= tf) & (tn > 0)
+    return np.where(hit, tn, np.float32(np.inf))
 
 
 def _window(camera: Camera, uv: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -192,6 +202,26 @@ def render_meshes(
         idx = (vv * W + uu).ravel()
     if idx.size == 0:
         return depth, owner
+    idx_hit, t, prim = _cast_triangles(camera, idx, vertices, triangles)
+    depth.ravel()[idx_hit] = t
+    owner.ravel()[idx_hit] = np.asarray(tri_owner, dtype=np.int16)[prim]
+    return depth, owner
+
+
+def _cast_triangles(
+    camera: Camera, idx: np.ndarray, vertices: np.ndarray, triangles: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cast the rays of the flat pixel indices ``idx`` into a triangle mesh with Embree.
+
+    Args:
+        camera: intrinsics.
+        idx: (N,) int64 flat pixel indices (``v * W + u``).
+        vertices: (V, 3) float32 camera frame, metres; triangles: (T, 3) int.
+
+    Returns:
+        idx_hit: (M,) the pixels whose ray hits; t: (M,) float32 ``z`` of the
+        nearest hit; prim: (M,) uint32 index of the triangle hit.
+    """
     rays = camera_rays(camera).reshape(-1, 6)[idx]
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
@@ -202,10 +232,7 @@ def render_meshes(
     t = ans["t_hit"].numpy()
     prim = ans["primitive_ids"].numpy()
     hit = np.isfinite(t)
-    idx_hit = idx[hit]
-    depth.ravel()[idx_hit] = t[hit]
-    owner.ravel()[idx_hit] = np.asarray(tri_owner, dtype=np.int16)[prim[hit]]
-    return depth, owner
+    return idx[hit], t[hit], prim[hit]
 
 
 def render_scene(
@@ -300,10 +327,7 @@ def render_surroundings(
         c, s = np.cos(np.deg2rad(yaw)), np.sin(np.deg2rad(yaw))
         # box frame -> room frame: rotation about Y by yaw
         Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-        corners = np.array(
-            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-        )
-        window = _box_window_points(camera, corners @ Ry.T + centre, R, C)
+        window = _box_window_points(camera, _box_corners(lo, hi) @ Ry.T + centre, R, C)
         if window is None:
             continue
         v0, v1, u0, u1 = window
@@ -311,17 +335,7 @@ def render_surroundings(
         M = (Ry.T @ R.T).astype(np.float32)  # camera -> box frame for directions
         db = d[v0:v1, u0:u1] @ M.T
         ob = (Ry.T @ (C - centre)).astype(np.float32)
-        db[np.abs(db) < 1e-9] = 1e-9
-        invd = np.float32(1.0) / db
-        tn = tf = None
-        for k in range(3):
-            t1 = np.float32(lo[k] - ob[k]) * invd[..., k]
-            t2 = np.float32(hi[k] - ob[k]) * invd[..., k]
-            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-            tn = near if tn is None else np.maximum(tn, near)
-            tf = far if tf is None else np.minimum(tf, far)
-        hit = (tn <= tf) & (tn > 0)
-        t = np.where(hit, tn, np.float32(np.inf))
+        t = _ray_box(db, ob, lo, hi)
         sub, subr = out[v0:v1, u0:u1], refl[v0:v1, u0:u1]
         better = t < sub
         sub[better] = t[better]
@@ -331,7 +345,14 @@ def render_surroundings(
 
 def _box_window_points(camera: Camera, corners: np.ndarray, R, C):
     """Image window of room-frame corner points (the whole image when one is near the camera)."""
-    pc = (corners - C) @ R.T
+    return _corner_window(camera, (corners - C) @ R.T)
+
+
+def _corner_window(camera: Camera, pc: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Image window ``(v0, v1, u0, u1)`` of camera-frame corners ``pc`` (N, 3) float64.
+
+    None when all lie behind the camera; the whole image when one lies within 5 cm of its plane.
+    """
     if np.all(pc[:, 2] <= 0):
         return None
     if np.any(pc[:, 2] <= 0.05):
@@ -390,13 +411,7 @@ def _rasterizer() -> Any:
 def _cover_boxes(camera: Camera, box_vertices: np.ndarray, cover: np.ndarray) -> None:
     """Mark in ``cover`` the image windows of boxes (8 corners each; all when one is close)."""
     for corners in np.asarray(box_vertices, dtype=np.float64).reshape(-1, 8, 3):
-        if np.all(corners[:, 2] <= 0):
-            continue
-        if np.any(corners[:, 2] <= 0.05):
-            cover[:] = True
-            return
-        uv = corners[:, :2] / corners[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-        window = _window(camera, uv)
+        window = _corner_window(camera, corners)
         if window is not None:
             v0, v1, u0, u1 = window
             cover[v0:v1, u0:u1] = True
@@ -486,19 +501,9 @@ def render_people(
     idx = np.flatnonzero(cover)
     if idx.size == 0:
         return depth, owner, refl
-    rays = camera_rays(camera).reshape(-1, 6)[idx]
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3c.Tensor.from_numpy(np.ascontiguousarray(np.concatenate(verts))),
-        o3c.Tensor.from_numpy(np.ascontiguousarray(all_tris, dtype=np.uint32)),
-    )
-    ans = scene.cast_rays(o3c.Tensor.from_numpy(rays))
-    t_hit = ans["t_hit"].numpy()
-    prim = ans["primitive_ids"].numpy()
-    hit = np.isfinite(t_hit)
-    ih = idx[hit]
-    ph = prim[hit].astype(np.int64)
-    depth.ravel()[ih] = t_hit[hit]
+    ih, t_hit, prim = _cast_triangles(camera, idx, np.concatenate(verts), all_tris)
+    ph = prim.astype(np.int64)
+    depth.ravel()[ih] = t_hit
     owner.ravel()[ih] = np.concatenate(tri_owner)[ph]
     refl.ravel()[ih] = np.concatenate(tri_refl)[ph]
     return depth, owner, refl
