@@ -44,16 +44,13 @@ idiap/residual_pose ``config/itop_config_file.json`` (camera matrix).
 
 from __future__ import annotations
 
-import copy
 import logging
 import os
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
-import torch.utils.data
 
 from rposelib.camera import ITOP_XTION, Camera
 from rposelib.datasets.files import (
@@ -63,6 +60,7 @@ from rposelib.datasets.files import (
     new_report,
     note_skip,
 )
+from rposelib.datasets.frame_sequence import FrameSequence
 from rposelib.errors import DataFormatError, describe_array
 from rposelib.frames import Frame, Person, sanitize_depth
 from rposelib.skeleton import NUM_JOINTS
@@ -231,7 +229,7 @@ def _check_shape(ds: Any, shape: tuple[int, ...], path: Path, key: str, kinds: s
         raise DataFormatError(f"{path} [{key}]: has dtype {ds.dtype}, expected {what}")
 
 
-class ITOPDataset(torch.utils.data.Dataset):
+class ITOPDataset(FrameSequence):
     """One ITOP split and view, read lazily: a torch Dataset of :class:`Frame`.
 
     Only the small label arrays (ids, validity, joints) are loaded at
@@ -278,6 +276,20 @@ class ITOPDataset(torch.utils.data.Dataset):
             beyond 20 m or a person taller than 2.5 m; depth beyond 20 m): the
             file holds millimetres where ITOP has metres.
     """
+
+    _label = "ITOP"
+    _row_fields = (
+        "_lab_idx",
+        "_dep_idx",
+        "ids",
+        "_is_valid",
+        "_joints3d",
+        "_visible",
+        "_image_coords",
+        "_joints2d",
+        "_joint_ok",
+        "_reproj",
+    )
 
     def __init__(
         self,
@@ -476,38 +488,7 @@ class ITOPDataset(torch.utils.data.Dataset):
         state["_pid"] = -1
         return state
 
-    # -- sequence protocol --------------------------------------------------------------
-    def __len__(self) -> int:
-        return len(self._lab_idx)
-
-    def __iter__(self) -> Iterator[Frame]:
-        for i in range(len(self)):
-            yield self[i]
-
-    def __getitem__(self, index: int | slice | np.ndarray | list) -> Any:
-        """A Frame for an int; a lazy sub-dataset (same class) for a slice or index array."""
-        if isinstance(index, slice):
-            return self._subset(np.arange(len(self))[index])
-        if isinstance(index, (list, np.ndarray)):
-            idx = np.asarray(index)
-            if idx.dtype == bool:
-                idx = np.flatnonzero(idx)
-            return self._subset(np.arange(len(self))[idx])
-        i = int(index)
-        if i < 0:
-            i += len(self)
-        if not 0 <= i < len(self):
-            raise IndexError(f"ITOP index {index} out of range for {len(self)} frames")
-        return self._frame(i)
-
-    def _subset(self, idx: np.ndarray) -> ITOPDataset:
-        new = copy.copy(self)
-        for name in ("_lab_idx", "_dep_idx", "ids", "_is_valid", "_joints3d", "_visible"):
-            setattr(new, name, getattr(self, name)[idx])
-        for name in ("_image_coords", "_joints2d", "_joint_ok", "_reproj"):
-            setattr(new, name, getattr(self, name)[idx])
-        return new
-
+    # -- frames (len, iteration, indexing and subsets: FrameSequence) ---------------
     def _frame(self, i: int) -> Frame:
         fd, fl = self._files()
         k_lab, k_dep = int(self._lab_idx[i]), int(self._dep_idx[i])

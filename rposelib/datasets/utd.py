@@ -70,23 +70,22 @@ Windows SDK 1.x documentation (skeleton space, skeleton-to-depth mapping).
 
 from __future__ import annotations
 
-import copy
 import logging
 import re
 import struct
 import zipfile
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.io
-import torch.utils.data
 from scipy.io.matlab import MatReadError
 
 from rposelib.camera import ITOP_XTION, Camera
 from rposelib.datasets.files import check_joints_range, log_report, new_report, note_skip
+from rposelib.datasets.frame_sequence import FrameSequence
 from rposelib.errors import DataFormatError, ValueRangeError, describe_array
 from rposelib.frames import Frame, Person
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
@@ -615,7 +614,7 @@ def _check_ids(name: str, values: Iterable[int] | None, top: int) -> set[int] | 
     return out
 
 
-class UTDDataset(torch.utils.data.Dataset):
+class UTDDataset(FrameSequence):
     """UTD-MHAD sequences as a torch Dataset of :class:`Frame` (one person each).
 
     The skeleton files (a few kB each) are read and checked at construction;
@@ -651,6 +650,9 @@ class UTDDataset(torch.utils.data.Dataset):
             known from its header in the release's layout; in other layouts it
             is checked when the file is first loaded.
     """
+
+    _label = "UTD-MHAD"
+    _row_fields = ("_seq", "_k", "ids")
 
     def __init__(
         self,
@@ -797,35 +799,10 @@ class UTDDataset(torch.utils.data.Dataset):
             )
         return cls([found[k] for k in keep], report=report, **kwargs)
 
-    # -- sequence protocol ------------------------------------------------------------------------
-    def __len__(self) -> int:
-        return len(self._seq)
-
-    def __iter__(self) -> Iterator[Frame]:
-        for i in range(len(self)):
-            yield self[i]
-
-    def __getitem__(self, index: int | slice | np.ndarray | list) -> Any:
-        """A Frame for an int; a sub-dataset (same class) for a slice or index array."""
-        if isinstance(index, slice):
-            return self._subset(np.arange(len(self))[index])
-        if isinstance(index, (list, np.ndarray)):
-            idx = np.asarray(index)
-            if idx.dtype == bool:
-                idx = np.flatnonzero(idx)
-            return self._subset(np.arange(len(self))[idx])
-        i = int(index)
-        if i < 0:
-            i += len(self)
-        if not 0 <= i < len(self):
-            raise IndexError(f"UTD-MHAD index {index} out of range for {len(self)} frames")
-        return self._frame(i)
-
+    # -- frames (len, iteration and indexing: FrameSequence) ------------------------------------
     def _subset(self, idx: np.ndarray) -> UTDDataset:
-        new = copy.copy(self)
-        new._cache = {}
-        for name in ("_seq", "_k", "ids"):
-            setattr(new, name, getattr(self, name)[idx])
+        new = super()._subset(idx)
+        new._cache = {}  # a sub-dataset decodes its own depth files
         return new
 
     def __getstate__(self) -> dict:

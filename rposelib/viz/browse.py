@@ -32,13 +32,14 @@ from rposelib.errors import ShapeError, ValueRangeError
 from rposelib.frames import Frame
 from rposelib.metrics import match_people
 from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS
-from rposelib.viz.viewer3d import (
-    _poses,
-    frame_figure,
+from rposelib.viz.traces import (
+    as_poses,
     joints_box,
+    people_poses,
     per_joint_errors_cm,
     scene_layout,
 )
+from rposelib.viz.viewer3d import frame_figure
 
 __all__ = [
     "PersonError",
@@ -94,7 +95,7 @@ def _check_preds(frames: Sequence[Frame], preds: Sequence[np.ndarray]) -> list[n
         raise ShapeError(f"got {len(preds)} prediction arrays for {len(frames)} frames")
     out = []
     for i, (f, p) in enumerate(zip(frames, preds, strict=True)):
-        arr = _poses(p, f"preds[{i}]") if np.size(p) else np.zeros((0, NUM_JOINTS, 3), np.float32)
+        arr = people_poses(p, f"preds[{i}]")
         if len(arr) != f.num_people:
             raise ShapeError(
                 f"preds[{i}] has {len(arr)} people but frame {i} has {f.num_people}; expected "
@@ -271,7 +272,7 @@ def match_to_gt(
         raise ShapeError(f"got {len(people3d)} prediction arrays for {len(frames)} frames")
     index, unmatched = [], []
     for i, (frame, p) in enumerate(zip(frames, people3d, strict=True)):
-        p = _poses(p, f"people3d[{i}]") if np.size(p) else np.zeros((0, NUM_JOINTS, 3), np.float32)
+        p = people_poses(p, f"people3d[{i}]")
         idx = np.full(frame.num_people, -1, dtype=np.int64)
         m = match_people(p, frame.joints3d(), gt_valid=frame.valid(), gate=gate)
         if len(m.pairs):
@@ -510,7 +511,7 @@ def compare_variants(
     n = len(names)
     errs = {}
     for name in names:
-        p = _poses(variants[name], f"variants[{name!r}]")
+        p = as_poses(variants[name], f"variants[{name!r}]")
         if len(p) != frame.num_people:
             raise ShapeError(
                 f"variant {name!r} has {len(p)} people but the frame has {frame.num_people}"

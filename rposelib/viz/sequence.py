@@ -38,17 +38,20 @@ from tqdm import tqdm
 from rposelib.camera import Camera
 from rposelib.errors import ShapeError, ValueRangeError, describe_array
 from rposelib.frames import Frame
-from rposelib.skeleton import JOINT_NAMES, NUM_JOINTS, TORSO
+from rposelib.skeleton import TORSO
 from rposelib.viz.overlay import UNTRACKED_RGB, track_colour, track_id_array
-from rposelib.viz.viewer3d import (
-    as_poses,
+from rposelib.viz.traces import (
+    MM_PER_M,
     bone_polyline,
-    depth_point_cloud,
     joint_flags,
+    joint_hover_texts,
     joint_scores,
+    people_poses,
     person_colour,
     scene_layout,
+    xyz_mm,
 )
+from rposelib.viz.viewer3d import depth_point_cloud
 
 __all__ = ["sequence_figure"]
 
@@ -59,8 +62,6 @@ _UNTRACKED_CSS = "rgba({},{},{},0.9)".format(*(int(round(c * 255)) for c in UNTR
 
 _EMPTY = np.zeros(0, np.float32)
 
-#: Scene units per metre: the figure's coordinates are millimetres.
-_MM = 1000.0
 #: Farthest cloud coordinate that int16 millimetres hold, metres (points beyond are dropped).
 _INT16_M = 32.767
 
@@ -119,35 +120,14 @@ def _slot_style(slot: tuple[str, int]) -> tuple[str, str, str]:
     return f"person {v}", f"person {v}", person_colour(v)
 
 
-def _hover(name: str, scores: np.ndarray | None, recovered: np.ndarray | None) -> list[str]:
-    out = []
-    for j, joint in enumerate(JOINT_NAMES):
-        t = f"{name}<br>{joint}"
-        if scores is not None:
-            t += f"<br>score {float(scores[j]):.2f}"
-        if recovered is not None and recovered[j]:
-            t += "<br>recovered by the limb prior"
-        out.append(t)
-    return out
-
-
-def _xyz(points: np.ndarray, dtype: type = np.float32) -> dict:
-    """Plotly x, y, z of (N, 3) metres as millimetres of ``dtype`` (float32, or int16: rounded)."""
-    p = np.asarray(points, dtype=np.float32).reshape(-1, 3) * np.float32(_MM)
-    if dtype is not np.float32:
-        p = np.round(p)
-    p = p.astype(dtype)
-    return dict(type="scatter3d", x=p[:, 0].copy(), y=p[:, 1].copy(), z=p[:, 2].copy())
-
-
 def _metre_ticks(lo: float, hi: float, target: int = 6) -> dict:
     """Settings of a millimetre axis from ``lo`` to ``hi`` metres, its ticks labelled in metres."""
     span = hi - lo
     step = next((st for st in (0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0) if span / st <= target), 10.0)
     ticks = np.arange(np.ceil(lo / step) * step, hi + 1e-9, step)
     return dict(
-        range=[round(lo * _MM, 1), round(hi * _MM, 1)],
-        tickvals=[round(float(t) * _MM, 1) for t in ticks],
+        range=[round(lo * MM_PER_M, 1), round(hi * MM_PER_M, 1)],
+        tickvals=[round(float(t) * MM_PER_M, 1) for t in ticks],
         ticktext=[f"{float(t):g}" for t in np.round(ticks, 3)],
     )
 
@@ -231,10 +211,7 @@ def sequence_figure(
     rec_list = _per_step(recovered, n_t, "recovered")
     steps = []  # per t: list of (slot, joints (J, 3), scores | None, recovered | None)
     for t in range(n_t):
-        pt = pose_list[t]
-        pt = (
-            as_poses(pt, f"poses[{t}]") if np.size(pt) else np.zeros((0, NUM_JOINTS, 3), np.float32)
-        )
+        pt = people_poses(pose_list[t], f"poses[{t}]")
         p = len(pt)
         ids = None if track_ids is None else track_id_array(id_list[t], p, f"track_ids[{t}]")
         sc = None if score_list[t] is None else joint_scores(score_list[t], p, f"scores[{t}]")
@@ -281,7 +258,7 @@ def sequence_figure(
     def cloud_data(pts: np.ndarray) -> dict:
         shade = np.round((pts[:, 2] - zlo) / max(zhi - zlo, 1e-6) * 255.0)
         colour = np.clip(shade, 0, 255).astype(np.uint8)
-        return dict(**_xyz(pts, np.int16), marker=dict(color=colour))
+        return dict(**xyz_mm(pts, np.int16), marker=dict(color=colour))
 
     def frame_data(t: int) -> list[dict]:
         data = [cloud_data(clouds[t])]
@@ -290,13 +267,20 @@ def sequence_figure(
             name = _slot_style(s)[0]
             if s in here:
                 j, sc, rc = here[s]
-                data.append(_xyz(bone_polyline(j)))
-                data.append(dict(**_xyz(j), text=_hover(name, sc, rc)))
+                data.append(xyz_mm(bone_polyline(j)))
+                data.append(
+                    dict(
+                        **xyz_mm(j),
+                        text=joint_hover_texts(
+                            name, scores=sc, recovered=rc, mark_undetected=False
+                        ),
+                    )
+                )
             else:
-                data.append(_xyz(_EMPTY))
-                data.append(dict(**_xyz(_EMPTY), text=[]))
+                data.append(xyz_mm(_EMPTY))
+                data.append(dict(**xyz_mm(_EMPTY), text=[]))
             if trail_n and s in torso:
-                data.append(_xyz(torso[s][max(0, t - trail_n) : t + 1]))
+                data.append(xyz_mm(torso[s][max(0, t - trail_n) : t + 1]))
         return data
 
     traces: list[go.Scatter3d] = [
