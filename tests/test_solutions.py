@@ -4,7 +4,7 @@ notebooks tell the student to expect.
 Each notebook ``notebooks/NN_name.ipynb`` has a solutions module of the same stem
 holding ``exercise_1()``, ``exercise_2()``, ... (at least three); each function runs
 one exercise (small under the smoke switch, which the test command sets) and asserts
-its expected outcome. The notebook's exercises name them, one "Exercise k" each.
+its expected outcome. The notebook poses them under headings "### Exercise k: ...".
 """
 
 from __future__ import annotations
@@ -49,8 +49,10 @@ def test_every_notebook_has_exercises_with_solutions(path: Path) -> None:
     assert names == [f"exercise_{k}" for k in range(1, len(names) + 1)], names
     nb = json.loads(path.read_text())
     text = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
-    for k in range(1, len(names) + 1):
-        assert re.search(rf"Exercise {k}\b", text), f"{path.name} does not pose Exercise {k}"
+    for k in range(1, len(names) + 1):  # each exercise under its own heading
+        assert re.search(rf"^#{{2,4}} Exercise {k}\b", text, flags=re.M), (
+            f"{path.name} has no '### Exercise {k}' heading"
+        )
     assert sol.name in text, f"{path.name} does not say where its solutions are ({sol.name})"
 
 
