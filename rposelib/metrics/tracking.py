@@ -17,8 +17,9 @@ distance, with a gate). Over the sequence:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,15 @@ from rposelib.errors import ShapeError, describe_array
 from rposelib.metrics.pose3d import match_people
 from rposelib.skeleton import NUM_JOINTS
 
-__all__ = ["TrackingReport", "evaluate_tracking", "joint_acceleration"]
+__all__ = [
+    "MISSED",
+    "TENTATIVE",
+    "TrackTimeline",
+    "TrackingReport",
+    "evaluate_tracking",
+    "identity_timeline",
+    "joint_acceleration",
+]
 
 
 @dataclass
@@ -81,8 +90,33 @@ def _poses(x: np.ndarray, name: str, t: int) -> np.ndarray:
 def _ids(x: Sequence[int] | np.ndarray, n: int, name: str, t: int) -> np.ndarray:
     arr = np.asarray(x, dtype=np.int64).reshape(-1)
     if len(arr) != n:
-        raise ShapeError(f"{name}[{t}] has {len(arr)} ids for {n} people")
+        raise ShapeError(f"frame {t}: {name} has {len(arr)} ids for {n} people; expected one each")
     return arr
+
+
+def _matched_frames(
+    gt_poses: Sequence[np.ndarray],
+    gt_ids: Sequence[Sequence[int]],
+    pred_poses: Sequence[np.ndarray],
+    pred_ids: Sequence[Sequence[int]],
+    gt_valid: Sequence[np.ndarray] | None,
+    gate: float,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any, Any]]:
+    """Check the sequences and match every frame: yields ``(t, gt, pred, gt_ids, pred_ids,
+    gt_valid, match)`` per frame, ``match`` from :func:`match_people`."""
+    n = len(gt_poses)
+    if not (len(gt_ids) == len(pred_poses) == len(pred_ids) == n):
+        raise ShapeError(
+            f"gt_poses, gt_ids, pred_poses, pred_ids must have one entry per frame; got "
+            f"{n}, {len(gt_ids)}, {len(pred_poses)}, {len(pred_ids)}"
+        )
+    for t in range(n):
+        g = _poses(gt_poses[t], "gt_poses", t)
+        p = _poses(pred_poses[t], "pred_poses", t)
+        gi = _ids(gt_ids[t], len(g), "gt_ids", t)
+        pi = _ids(pred_ids[t], len(p), "pred_ids", t)
+        gv = None if gt_valid is None else np.asarray(gt_valid[t], bool).reshape(len(g), NUM_JOINTS)
+        yield t, g, p, gi, pi, gv, match_people(p, g, gt_valid=gv, gate=gate)
 
 
 def evaluate_tracking(
@@ -107,25 +141,16 @@ def evaluate_tracking(
         A :class:`TrackingReport`.
     """
     n = len(gt_poses)
-    if not (len(gt_ids) == len(pred_poses) == len(pred_ids) == n):
-        raise ShapeError(
-            f"gt_poses, gt_ids, pred_poses, pred_ids must have one entry per frame; got "
-            f"{n}, {len(gt_ids)}, {len(pred_poses)}, {len(pred_ids)}"
-        )
     last_id: dict[int, int] = {}
     history: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
     switches = matched = false_people = person_frames = 0
     err_sum, err_n = 0.0, 0
     pred_tracks: set[int] = set()
-    for t in range(n):
-        g = _poses(gt_poses[t], "gt_poses", t)
-        p = _poses(pred_poses[t], "pred_poses", t)
-        gi = _ids(gt_ids[t], len(g), "gt_ids", t)
-        pi = _ids(pred_ids[t], len(p), "pred_ids", t)
-        gv = None if gt_valid is None else np.asarray(gt_valid[t], bool).reshape(len(g), NUM_JOINTS)
+    for t, g, p, gi, pi, gv, m in _matched_frames(
+        gt_poses, gt_ids, pred_poses, pred_ids, gt_valid, gate
+    ):
         person_frames += len(g)
         pred_tracks.update(int(i) for i in pi if i >= 0)
-        m = match_people(p, g, gt_valid=gv, gate=gate)
         matched += len(m.pairs)
         false_people += len(p) - len(m.pairs)
         for r, c in m.pairs:
@@ -159,3 +184,74 @@ def evaluate_tracking(
         gt_tracks=gt_tracks,
         pred_tracks=len(pred_tracks),
     )
+
+
+#: Cell value of a frame where the person was matched to a tentative track (no identity yet).
+TENTATIVE = -1
+#: Cell value of a frame where no prediction matched the person.
+MISSED = -2
+
+
+@dataclass(frozen=True)
+class TrackTimeline:
+    """Track identity per ground-truth person and frame.
+
+    Attributes:
+        person_ids: (G,) the ground-truth identities, one per row, ascending.
+        tracks: (G, T) int64: the track id matched to person ``person_ids[g]`` in
+            frame ``t``, :data:`TENTATIVE` or :data:`MISSED`.
+    """
+
+    person_ids: list[int]
+    tracks: np.ndarray
+
+    def track_ids(self) -> list[int]:
+        """The confirmed track ids that appear, ascending."""
+        return sorted(int(i) for i in np.unique(self.tracks) if i >= 0)
+
+    def switches(self) -> list[int]:
+        """Identity switches per person (row): changes from one confirmed id to another.
+
+        Missed and tentative frames do not reset the last identity, as in
+        :func:`rposelib.metrics.tracking.evaluate_tracking`.
+        """
+        out = []
+        for row in self.tracks:
+            ids = row[row >= 0]
+            out.append(int(np.count_nonzero(ids[1:] != ids[:-1])))
+        return out
+
+
+def identity_timeline(
+    gt_poses: Sequence[np.ndarray],
+    gt_ids: Sequence[Sequence[int]],
+    pred_poses: Sequence[np.ndarray],
+    pred_ids: Sequence[Sequence[int]],
+    gt_valid: Sequence[np.ndarray] | None = None,
+    gate: float = 0.5,
+) -> TrackTimeline:
+    """Match the predictions to the ground truth in every frame and record the track ids.
+
+    Args:
+        gt_poses: per frame (G_t, J, 3) metres.
+        gt_ids: per frame (G_t,) ground-truth identities.
+        pred_poses: per frame (P_t, J, 3) metres.
+        pred_ids: per frame (P_t,) track ids (``-1`` = tentative).
+        gt_valid: per frame (G_t, J) bool, labelled joints (default all).
+        gate: largest mean joint distance of a match, metres.
+
+    Returns:
+        A :class:`TrackTimeline` with one row per distinct ground-truth identity.
+
+    Raises:
+        ShapeError: the sequences differ in length, or a frame's ids do not
+            match its number of people.
+    """
+    frames = list(_matched_frames(gt_poses, gt_ids, pred_poses, pred_ids, gt_valid, gate))
+    people = sorted({int(i) for f in frames for i in f[3]})
+    row = {pid: r for r, pid in enumerate(people)}
+    tracks = np.full((len(people), len(frames)), MISSED, dtype=np.int64)
+    for t, _, _, gi, pi, _, m in frames:
+        for r, c in m.pairs:
+            tracks[row[int(gi[c])], t] = max(int(pi[r]), TENTATIVE)
+    return TrackTimeline(people, tracks)

@@ -1,6 +1,8 @@
 """The identity timeline of a tracked sequence: which track each true person got, frame by frame.
 
-One row per ground-truth person, one column per frame; each cell is the track
+The timeline itself is a metric, computed in :mod:`rposelib.metrics.tracking`
+(:func:`identity_timeline`, :class:`TrackTimeline`, re-exported here): one row
+per ground-truth person, one column per frame; each cell is the track
 identity the tracker gave the prediction matched to that person
 (:func:`rposelib.metrics.match_people`, Hungarian on the mean joint distance
 with a gate), :data:`TENTATIVE` (``-1``) when it was matched to a track not yet
@@ -17,106 +19,16 @@ the untracked grey, missed frames blank, with a legend beside the axes.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Patch
 
-from rposelib.errors import ShapeError
-from rposelib.metrics.pose3d import match_people
+from rposelib.metrics.tracking import MISSED, TENTATIVE, TrackTimeline, identity_timeline
 from rposelib.viz.overlay import track_rgb
 
 __all__ = ["MISSED", "TENTATIVE", "TrackTimeline", "identity_timeline", "plot_track_timeline"]
-
-#: Cell value of a frame where the person was matched to a tentative track (no identity yet).
-TENTATIVE = -1
-#: Cell value of a frame where no prediction matched the person.
-MISSED = -2
-
-
-@dataclass(frozen=True)
-class TrackTimeline:
-    """Track identity per ground-truth person and frame.
-
-    Attributes:
-        person_ids: (G,) the ground-truth identities, one per row, ascending.
-        tracks: (G, T) int64: the track id matched to person ``person_ids[g]`` in
-            frame ``t``, :data:`TENTATIVE` or :data:`MISSED`.
-    """
-
-    person_ids: list[int]
-    tracks: np.ndarray
-
-    def track_ids(self) -> list[int]:
-        """The confirmed track ids that appear, ascending."""
-        return sorted(int(i) for i in np.unique(self.tracks) if i >= 0)
-
-    def switches(self) -> list[int]:
-        """Identity switches per person (row): changes from one confirmed id to another.
-
-        Missed and tentative frames do not reset the last identity, as in
-        :func:`rposelib.metrics.tracking.evaluate_tracking`.
-        """
-        out = []
-        for row in self.tracks:
-            ids = row[row >= 0]
-            out.append(int(np.count_nonzero(ids[1:] != ids[:-1])))
-        return out
-
-
-def identity_timeline(
-    gt_poses: Sequence[np.ndarray],
-    gt_ids: Sequence[Sequence[int]],
-    pred_poses: Sequence[np.ndarray],
-    pred_ids: Sequence[Sequence[int]],
-    gt_valid: Sequence[np.ndarray] | None = None,
-    gate: float = 0.5,
-) -> TrackTimeline:
-    """Match the predictions to the ground truth in every frame and record the track ids.
-
-    Args:
-        gt_poses: per frame (G_t, J, 3) metres.
-        gt_ids: per frame (G_t,) ground-truth identities.
-        pred_poses: per frame (P_t, J, 3) metres.
-        pred_ids: per frame (P_t,) track ids (``-1`` = tentative).
-        gt_valid: per frame (G_t, J) bool, labelled joints (default all).
-        gate: largest mean joint distance of a match, metres.
-
-    Returns:
-        A :class:`TrackTimeline` with one row per distinct ground-truth identity.
-
-    Raises:
-        ShapeError: the sequences differ in length, or a frame's ids do not
-            match its number of people.
-    """
-    n = len(gt_poses)
-    if not (len(gt_ids) == len(pred_poses) == len(pred_ids) == n):
-        raise ShapeError(
-            f"gt_poses, gt_ids, pred_poses, pred_ids must have one entry per frame; got "
-            f"{n}, {len(gt_ids)}, {len(pred_poses)}, {len(pred_ids)}"
-        )
-    gids = [np.asarray(g, dtype=np.int64).reshape(-1) for g in gt_ids]
-    pids = [np.asarray(p, dtype=np.int64).reshape(-1) for p in pred_ids]
-    for t in range(n):
-        if len(gids[t]) != len(gt_poses[t]) or len(pids[t]) != len(pred_poses[t]):
-            raise ShapeError(
-                f"frame {t}: {len(gids[t])} ground-truth ids for {len(gt_poses[t])} people and "
-                f"{len(pids[t])} track ids for {len(pred_poses[t])} predictions; expected equal"
-            )
-    people = sorted({int(i) for g in gids for i in g})
-    row = {pid: r for r, pid in enumerate(people)}
-    tracks = np.full((len(people), n), MISSED, dtype=np.int64)
-    for t in range(n):
-        if not len(gids[t]) or not len(pids[t]):
-            continue
-        valid = None if gt_valid is None else gt_valid[t]
-        m = match_people(pred_poses[t], gt_poses[t], gt_valid=valid, gate=gate)
-        for r, c in m.pairs:
-            tracks[row[int(gids[t][c])], t] = max(int(pids[t][r]), TENTATIVE)
-    return TrackTimeline(people, tracks)
 
 
 def _runs(row: np.ndarray) -> list[tuple[int, int, int]]:
