@@ -4,8 +4,11 @@ than the notebook's, and the starting point of its short training run is what it
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from support.notebook_code import notebook_function
 
 from rposelib import skeleton as sk
 from rposelib.datasets.shards import load_tiny
@@ -21,6 +24,7 @@ from rposelib.pose2d.grouping import (
 from rposelib.pose2d.targets import make_targets, pad_people
 
 STRIDE = 8
+NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "01_2d_pose_training.ipynb"
 
 
 def _grid_targets(frame, scale=0.5, sigma=1.0, paf_width=1.0):
@@ -81,16 +85,9 @@ def limb_score_loop(field, pa, pb, params):
     return score if agree >= params.min_sample_fraction and score > 0 else -np.inf
 
 
-def greedy_match(s):
-    """Notebook 01's greedy matching: accepted pairs by descending score, each peak once."""
-    pairs, used_a, used_b = [], set(), set()
-    for k in np.argsort(-s, axis=None, kind="stable"):
-        ia, ib = np.unravel_index(k, s.shape)
-        if np.isfinite(s[ia, ib]) and ia not in used_a and ib not in used_b:
-            pairs.append((int(ia), int(ib)))
-            used_a.add(ia)
-            used_b.add(ib)
-    return sorted(pairs)
+#: Notebook 01's greedy matching (section 6), compiled from its cell: pairs by descending
+#: score, each peak once.
+greedy_match = notebook_function(NOTEBOOK, "greedy_match", {"np": np})
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,11 @@ gives the same points and depth sources as :func:`rposelib.pose3d.lifting.lift`.
 
 from __future__ import annotations
 
-import ast
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support.notebook_code import notebook_function
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
@@ -22,15 +21,9 @@ J = sk.NUM_JOINTS
 @pytest.fixture(scope="module")
 def lift_by_hand():
     """The function defined in the notebook's cell, compiled on its own."""
-    cells = json.loads(NOTEBOOK.read_text())["cells"]
-    sources = ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
-    hits = [s for s in sources if "def lift_by_hand(" in s]
-    assert len(hits) == 1, "notebook 02 must define lift_by_hand in one cell"
-    tree = ast.parse(hits[0])
-    defs = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "lift_by_hand"]
-    namespace = {"np": np, "PLAIN": LiftOptions(max_gap=None)}
-    exec(compile(ast.Module(body=defs, type_ignores=[]), str(NOTEBOOK), "exec"), namespace)
-    return namespace["lift_by_hand"]
+    return notebook_function(
+        NOTEBOOK, "lift_by_hand", {"np": np, "PLAIN": LiftOptions(max_gap=None)}
+    )
 
 
 @pytest.fixture(params=["compiled", "numpy"])

@@ -4,12 +4,11 @@ compiled from the notebook's own cell, so the test follows the notebook)."""
 
 from __future__ import annotations
 
-import ast
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support.notebook_code import notebook_function
 
 from rposelib import skeleton as sk
 from rposelib.datasets.shards import load_tiny
@@ -21,17 +20,7 @@ NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "03_limb_prior
 
 def _notebook_walk():
     """The notebook's readable walk (``walk_down_the_tree``), compiled from its cell."""
-    cells = json.loads(NOTEBOOK.read_text())["cells"]
-    hits = [
-        "".join(c["source"]) for c in cells if "def walk_down_the_tree(" in "".join(c["source"])
-    ]
-    assert len(hits) == 1, "notebook 03 must define walk_down_the_tree in one cell"
-    tree = ast.parse(hits[0])
-    defs = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
-    defs = [n for n in defs if n.name == "walk_down_the_tree"]
-    namespace = {"np": np, "sk": sk}
-    exec(compile(ast.Module(body=defs, type_ignores=[]), str(NOTEBOOK), "exec"), namespace)
-    return namespace["walk_down_the_tree"]
+    return notebook_function(NOTEBOOK, "walk_down_the_tree", {"np": np, "sk": sk})
 
 
 walk_down_the_tree = _notebook_walk()
