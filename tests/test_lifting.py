@@ -11,7 +11,7 @@ from rposelib import skeleton as sk
 from rposelib.benchmarks.baselines import lift_reference
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
 from rposelib.errors import ConfigError, RposeError, ShapeError, ValueRangeError
-from rposelib.pose3d.lifting import NUMBA_ENV, compiled_lifting, lift
+from rposelib.pose3d.lifting import lift
 from rposelib.pose3d.people import (
     DUMMY_VALUE,
     RECOVERED_CONFIDENCE,
@@ -25,16 +25,10 @@ J = sk.NUM_JOINTS
 CAM = ITOP_XTION
 
 
-@pytest.fixture(autouse=True, params=["compiled", "numpy"])
-def lifting_path(request, monkeypatch):
-    """Every test here runs on both paths of lift: the numba kernel and the numpy one."""
-    if request.param == "compiled":
-        monkeypatch.setenv(NUMBA_ENV, "1")
-        if not compiled_lifting():
-            pytest.skip("numba is not installed (the numba extra)")
-    else:
-        monkeypatch.setenv(NUMBA_ENV, "0")
-    return request.param
+@pytest.fixture(autouse=True)
+def _both_lifting_paths(lifting_path):
+    """Every test here runs on both paths of lift (the conftest's ``lifting_path``)."""
+    return lifting_path
 
 
 def toy_poses(n: int, seed: int = 0, z: tuple[float, float] = (2.0, 4.0)) -> np.ndarray:

@@ -11,7 +11,7 @@ from support.notebook_code import notebook_function
 
 from rposelib import skeleton as sk
 from rposelib.camera import ITOP_XTION, PANOPTIC_KINECT2, Camera
-from rposelib.pose3d.lifting import NUMBA_ENV, LiftOptions, compiled_lifting, lift
+from rposelib.pose3d.lifting import LiftOptions, lift
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = ROOT / "notebooks" / "02_lifting_error_analysis.ipynb"
@@ -24,17 +24,6 @@ def lift_by_hand():
     return notebook_function(
         NOTEBOOK, "lift_by_hand", {"np": np, "PLAIN": LiftOptions(max_gap=None)}
     )
-
-
-@pytest.fixture(params=["compiled", "numpy"])
-def lifting_path(request, monkeypatch):
-    if request.param == "compiled":
-        monkeypatch.setenv(NUMBA_ENV, "1")
-        if not compiled_lifting():
-            pytest.skip("numba is not installed (the numba extra)")
-    else:
-        monkeypatch.setenv(NUMBA_ENV, "0")
-    return request.param
 
 
 def _scene(cam: Camera, seed: int) -> tuple[np.ndarray, np.ndarray]:
