@@ -400,16 +400,7 @@ def regime_study(
     Returns:
         A :class:`RegimeResult`.
     """
-    bad = [v for v in variants if v not in VARIANTS]
-    if bad or not variants:
-        raise ConfigError(f"unknown variants {bad}; expected names of {list(VARIANTS)}")
-    sizes = sorted({int(n) for n in train_sizes})
-    if not sizes or sizes[0] < 2:
-        raise ValueRangeError(f"train_sizes must be integers >= 2, got {list(train_sizes)}")
-    if bands is None:
-        if preset not in BANDS:
-            raise ConfigError(f"no default bands for preset {preset!r}; pass bands=")
-        bands = BANDS[preset]
+    sizes, bands = _checked_study(preset, train_sizes, variants, bands)
     source = source if source is not None else NoisyGroundTruth2D(seed=seed)
     prior = prior if prior is not None else shipped_prior(preset)
 
@@ -443,6 +434,23 @@ def regime_study(
         for regime in REGIMES:
             _score(result, regime, n, n_pairs[n], models[n], tests[regime], baseline)
     return result
+
+
+def _checked_study(
+    preset: str, train_sizes: Sequence[int], variants: Sequence[str], bands: RegimeBands | None
+) -> tuple[list[int], RegimeBands]:
+    """The sorted training sizes and the bands of a study, or an error naming the bad value."""
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad or not variants:
+        raise ConfigError(f"unknown variants {bad}; expected names of {list(VARIANTS)}")
+    sizes = sorted({int(n) for n in train_sizes})
+    if not sizes or sizes[0] < 2:
+        raise ValueRangeError(f"train_sizes must be integers >= 2, got {list(train_sizes)}")
+    if bands is None:
+        if preset not in BANDS:
+            raise ConfigError(f"no default bands for preset {preset!r}; pass bands=")
+        bands = BANDS[preset]
+    return sizes, bands
 
 
 def _train_curve(
